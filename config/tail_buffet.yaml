@@ -1,0 +1,83 @@
+# Default tail of tail_buffet_ros: an isolated, root-clamped trapezoidal fin plate with nine
+# PIC141 piezo patches bonded on its +z face (the setting of [1], Sections II and VI).
+# Units: SI (m, Pa, kg/m^3, Hz, V); angles in degrees. Axes: x chordwise aft, y spanwise from the
+# clamped root (y = 0), z normal to the plate; the patches sit on the +z face.
+description: >-
+  Default fin: 0.50 m root chord, 0.25 m tip chord, 0.50 m span, 30 deg leading-edge sweep,
+  3 mm plate, nine 0.5 mm PIC141 patches in a 3 x 3 layout over the root region.
+
+geometry:
+  root_chord: 0.50
+  tip_chord: 0.25
+  span: 0.50
+  sweep_le_deg: 30.0
+  thickness: 0.003          # host plate; thinner plates lose more to buffet than they gain in authority
+
+# Host material of [1], Section VI (called aluminium there, with these values).
+material:
+  E: 40.0e9
+  nu: 0.33
+  rho: 2765.0
+
+# In-plane elements of the host, as in [1] (28 x 28); one quadratic element through the thickness.
+mesh:
+  n_chord: 28
+  n_span: 28
+
+# PIC141 of [1], Eqs. (64)-(66), in ANSYS Voigt order [xx, yy, zz, xy, yz, xz]; poled along z.
+# Density: PI Ceramic datasheet value for PIC1xx hard PZT (7.8 g/cm^3); [1] does not give it.
+piezo:
+  name: PIC141
+  thickness: 0.0005
+  rho: 7800.0
+  voigt_order: ansys
+  stress_form:
+    c_E:                    # Pa, Eq. (64)
+      - [12.4e10, 7.0e10, 7.4e10, 0.0, 0.0, 0.0]
+      - [7.0e10, 12.4e10, 7.4e10, 0.0, 0.0, 0.0]
+      - [7.4e10, 7.4e10, 13.0e10, 0.0, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 2.8e10, 0.0, 0.0]
+      - [0.0, 0.0, 0.0, 0.0, 2.9e10, 0.0]
+      - [0.0, 0.0, 0.0, 0.0, 0.0, 2.9e10]
+    e:                      # C/m^2, Eq. (65), rows in ANSYS order, columns (x, y, z)
+      - [0.0, 0.0, -4.2]
+      - [0.0, 0.0, -4.2]
+      - [0.0, 0.0, 19.6]
+      - [0.0, 0.0, 0.0]
+      - [0.0, 13.8, 0.0]
+      - [13.8, 0.0, 0.0]
+    eps_S:                  # F/m, Eq. (66)
+      - [13.281e-9, 0.0, 0.0]
+      - [0.0, 13.281e-9, 0.0]
+      - [0.0, 0.0, 11.510e-9]
+
+# Nine patches, 3 x 3 over the high-strain root region. Chordwise edges are fractions of the
+# local chord; spanwise edges in metres. Numbering: P1-P3 root row (LE to TE), P4-P6 middle row,
+# P7-P9 outer row (the actuator numbering of Figs. 9-11 of [1]).
+patches:
+  - {name: P1, chord_start: 0.08, chord_end: 0.31, y_start: 0.000, y_end: 0.060}
+  - {name: P2, chord_start: 0.33, chord_end: 0.56, y_start: 0.000, y_end: 0.060}
+  - {name: P3, chord_start: 0.58, chord_end: 0.81, y_start: 0.000, y_end: 0.060}
+  - {name: P4, chord_start: 0.08, chord_end: 0.31, y_start: 0.065, y_end: 0.125}
+  - {name: P5, chord_start: 0.33, chord_end: 0.56, y_start: 0.065, y_end: 0.125}
+  - {name: P6, chord_start: 0.58, chord_end: 0.81, y_start: 0.065, y_end: 0.125}
+  - {name: P7, chord_start: 0.08, chord_end: 0.31, y_start: 0.130, y_end: 0.190}
+  - {name: P8, chord_start: 0.33, chord_end: 0.56, y_start: 0.130, y_end: 0.190}
+  - {name: P9, chord_start: 0.58, chord_end: 0.81, y_start: 0.130, y_end: 0.190}
+
+# Velocity sensors s1-s4 (z-velocity, Eqs. 57-58) and response monitoring point A (Fig. 7 of [1]).
+sensors:
+  - {name: s1, x: 0.22, y: 0.25}
+  - {name: s2, x: 0.48, y: 0.25}
+  - {name: s3, x: 0.30, y: 0.45}
+  - {name: s4, x: 0.51, y: 0.45}
+monitor: {name: A, x: 0.5386, y: 0.50}
+
+# Rayleigh damping (Eq. 8): 2 % at two frequencies near modes 1 and 6.
+damping:
+  ratios: [0.02, 0.02]
+  frequencies_hz: [10.0, 100.0]
+
+modal:
+  n_modes: 6
+  n_modes_computed: 16

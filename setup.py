@@ -1,0 +1,30 @@
+"""ament_python package setup: `colcon build` puts executables in lib/tail_buffet_ros for `ros2 run`."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tail_buffet_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["numpy", "scipy", "scikit-fem", "matplotlib", "PyYAML", "setuptools"],
+    python_requires=">=3.10",
+    zip_safe=True,
+    maintainer="tail_buffet_ros maintainers",
+    description="SIL suite for piezoelectric vertical-tail buffeting alleviation",
+    license="BSD-3-Clause",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "tail-buffet = tail_buffet_ros.cli.main:main",
+        ],
+    },
+)

@@ -1,0 +1,9 @@
+"""Exceptions of tail_buffet_ros: each names what is wrong and what is allowed."""
+
+
+class ConfigError(ValueError):
+    """A tail configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+class DimensionError(ValueError):
+    """An array has the wrong shape for the role it is given."""

@@ -1,0 +1,285 @@
+"""The tail configuration: one YAML file describes a tail, every stage reads its own sections.
+
+Units are SI (metres, pascals, kg/m^3, hertz, volts); angles carry ``_deg``. The planform lies in
+the x-y plane (x chordwise aft, y spanwise from the clamped root at y = 0), the plate thickness
+along z, the patches bonded on the +z face.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import yaml
+
+from ..exceptions import ConfigError
+from .schema import build, spec
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Trapezoidal fin planform, root clamped (metres, degrees)."""
+
+    root_chord: float = spec(lo=0, lo_open=True, unit="m")
+    tip_chord: float = spec(lo=0, lo_open=True, unit="m")
+    span: float = spec(lo=0, lo_open=True, unit="m")
+    sweep_le_deg: float = spec(lo=-60, hi=75, unit="deg")
+    thickness: float = spec(lo=0, lo_open=True, unit="m")
+
+    def x_leading_edge(self, y: Any) -> Any:
+        """Leading-edge x at span station y."""
+        return y * math.tan(math.radians(self.sweep_le_deg))
+
+    def chord(self, y: Any) -> Any:
+        """Local chord at span station y (linear taper)."""
+        return self.root_chord + (self.tip_chord - self.root_chord) * y / self.span
+
+    def contains(self, x: float, y: float, tol: float = 1e-9) -> bool:
+        """True when (x, y) lies on the planform (boundary included)."""
+        if not -tol <= y <= self.span + tol:
+            return False
+        xi = (x - self.x_leading_edge(y)) / self.chord(y)
+        return -tol <= xi <= 1 + tol
+
+    @property
+    def area(self) -> float:
+        """Planform area (m^2)."""
+        return 0.5 * (self.root_chord + self.tip_chord) * self.span
+
+    @property
+    def mean_chord(self) -> float:
+        """Mean geometric chord (m)."""
+        return 0.5 * (self.root_chord + self.tip_chord)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Isotropic host material."""
+
+    E: float = spec(lo=0, lo_open=True, unit="Pa")
+    nu: float = spec(lo=-1, hi=0.5, lo_open=True, hi_open=True)
+    rho: float = spec(lo=0, lo_open=True, unit="kg/m^3")
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """In-plane element counts of the host plate (one quadratic element through the thickness)."""
+
+    n_chord: int = spec(lo=1, hi=400)
+    n_span: int = spec(lo=1, hi=400)
+
+
+@dataclass(frozen=True)
+class StressForm:
+    """Piezo constants in the stress form of Eqs. (3)-(4): c^E (6x6), e (6x3), eps^S (3x3)."""
+
+    c_E: Matrix = spec(unit="Pa")
+    e: Matrix = spec(unit="C/m^2")
+    eps_S: Matrix = spec(unit="F/m")
+
+
+@dataclass(frozen=True)
+class StrainForm:
+    """Manufacturer constants of Eqs. (1)-(2): s^E (6x6), d (6x3), eps^sigma (3x3); see Eq. (5)."""
+
+    s_E: Matrix = spec(unit="1/Pa")
+    d: Matrix = spec(unit="m/V")
+    eps_T: Matrix = spec(unit="F/m")
+
+
+@dataclass(frozen=True)
+class Piezo:
+    """Patch material and thickness; poled along z (thickness), bottom electrode grounded."""
+
+    name: str = spec()
+    thickness: float = spec(lo=0, lo_open=True, unit="m")
+    rho: float = spec(lo=0, lo_open=True, unit="kg/m^3")
+    voigt_order: str = spec(choices=("ansys", "ieee"))
+    stress_form: StressForm | None = spec(None)
+    strain_form: StrainForm | None = spec(None)
+
+    def __post_init__(self) -> None:
+        if (self.stress_form is None) == (self.strain_form is None):
+            raise ValueError("give exactly one of piezo.stress_form (c_E, e, eps_S) or "
+                             "piezo.strain_form (s_E, d, eps_T)")
+        shapes = {"c_E": (6, 6), "e": (6, 3), "eps_S": (3, 3), "s_E": (6, 6), "d": (6, 3),
+                  "eps_T": (3, 3)}
+        form = self.stress_form or self.strain_form
+        for fld in dataclasses.fields(form):
+            value = getattr(form, fld.name)
+            rows, cols = shapes[fld.name]
+            if len(value) != rows or any(len(r) != cols for r in value):
+                raise ValueError(f"piezo.{fld.name} must be a {rows}x{cols} matrix (list of {rows} "
+                                 f"rows of {cols} numbers)")
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One piezo patch: chordwise edges as fractions of the local chord, spanwise edges in metres.
+
+    The chordwise edges follow lines of constant chord fraction (parallel to neither edge exactly
+    on a tapered fin), so the patch conforms to the fin's mapped mesh without distorted elements.
+    """
+
+    name: str = spec()
+    chord_start: float = spec(lo=0, hi=1)
+    chord_end: float = spec(lo=0, hi=1)
+    y_start: float = spec(lo=0, unit="m")
+    y_end: float = spec(lo=0, unit="m")
+
+    def __post_init__(self) -> None:
+        if not self.chord_start < self.chord_end:
+            raise ValueError(f"patch {self.name}: chord_start ({self.chord_start}) must be < "
+                             f"chord_end ({self.chord_end})")
+        if not self.y_start < self.y_end:
+            raise ValueError(f"patch {self.name}: y_start ({self.y_start}) must be < y_end "
+                             f"({self.y_end})")
+
+
+@dataclass(frozen=True)
+class Point:
+    """A named planform point (metres) on the plate mid-surface."""
+
+    name: str = spec()
+    x: float = spec(unit="m")
+    y: float = spec(unit="m")
+
+
+@dataclass(frozen=True)
+class Modal:
+    """Modal truncation: ``n_modes`` retained, ``n_modes_computed`` solved (spillover studies)."""
+
+    n_modes: int = spec(6, lo=1, hi=200)
+    n_modes_computed: int = spec(16, lo=1, hi=200)
+
+    def __post_init__(self) -> None:
+        if self.n_modes > self.n_modes_computed:
+            raise ValueError(f"modal.n_modes ({self.n_modes}) must be <= modal.n_modes_computed "
+                             f"({self.n_modes_computed})")
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Rayleigh damping (Eq. 8) fitted to two damping ratios at two frequencies."""
+
+    ratios: tuple[float, float] = spec(lo=0, hi=1, hi_open=True)
+    frequencies_hz: tuple[float, float] = spec(lo=0, lo_open=True, unit="Hz")
+
+    def __post_init__(self) -> None:
+        if self.frequencies_hz[0] == self.frequencies_hz[1]:
+            raise ValueError("damping.frequencies_hz must be two different frequencies")
+
+
+@dataclass(frozen=True)
+class TailConfig:
+    """A whole tail: geometry, materials, mesh, patches, measurement points, modal settings."""
+
+    geometry: Geometry = spec()
+    material: Material = spec()
+    mesh: Mesh = spec()
+    piezo: Piezo = spec()
+    patches: tuple[Patch, ...] = spec()
+    sensors: tuple[Point, ...] = spec()
+    monitor: Point = spec()
+    damping: Damping = spec()
+    modal: Modal = spec(Modal())
+    description: str = spec("")
+
+    def __post_init__(self) -> None:
+        geo = self.geometry
+        for i, patch in enumerate(self.patches):
+            if patch.y_end > geo.span:
+                raise ConfigError(f"config: patches[{i}] ({patch.name}).y_end = {patch.y_end} lies "
+                                  f"outside the planform; allowed: 0 <= y_start < y_end <= span "
+                                  f"= {geo.span} (m)")
+        for i, j in _overlapping_pairs(self.patches):
+            a, b = self.patches[i], self.patches[j]
+            raise ConfigError(f"config: patches[{i}] ({a.name}) and patches[{j}] ({b.name}) overlap "
+                              f"or touch; allowed: disjoint patches with a gap between electrodes")
+        _unique_names("patches", [p.name for p in self.patches])
+        _unique_names("sensors", [p.name for p in self.sensors] + [self.monitor.name])
+        for key, point in [(f"sensors[{i}]", p) for i, p in enumerate(self.sensors)] + \
+                [("monitor", self.monitor)]:
+            if not geo.contains(point.x, point.y):
+                raise ConfigError(f"config: {key} ({point.name}) at x = {point.x}, y = {point.y} lies "
+                                  f"outside the planform; allowed: 0 <= y <= {geo.span} and "
+                                  f"x_le(y) <= x <= x_le(y) + chord(y) (m)")
+        if not self.sensors:
+            raise ConfigError("config: sensors = [] is invalid; allowed: at least one point")
+
+
+def _unique_names(key: str, names: list[str]) -> None:
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise ConfigError(f"config: {key}: name {name!r} is used twice; allowed: unique names")
+        seen.add(name)
+
+
+def _overlapping_pairs(patches: Iterable[Patch]) -> list[tuple[int, int]]:
+    items = list(patches)
+    return [(i, j) for i in range(len(items)) for j in range(i + 1, len(items))
+            if items[i].chord_start <= items[j].chord_end and items[j].chord_start <= items[i].chord_end
+            and items[i].y_start <= items[j].y_end and items[j].y_start <= items[i].y_end]
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``40e9`` as a float (YAML 1.1 demands a dot and a sign)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)$|^[-+]?(?:\d+\.\d*|\.\d+)$"),
+    list("-+0123456789."))
+
+
+def parse_config(raw: Any) -> TailConfig:
+    """Validate a parsed YAML mapping into a :class:`TailConfig`."""
+    return build(TailConfig, raw, "tail")
+
+
+def load_config(path: str | os.PathLike | None = None) -> TailConfig:
+    """Load and validate a tail YAML file (default: the packaged ``config/tail_buffet.yaml``)."""
+    path = Path(path) if path is not None else default_config_path()
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(f"config: cannot read {path}: {err.strerror}") from err
+    try:
+        raw = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config: {path} is not valid YAML: {err}") from err
+    return parse_config(raw)
+
+
+def default_config_path() -> Path:
+    """The packaged default tail: source tree, pip ``share/`` install, or colcon install."""
+    name = Path("config") / "tail_buffet.yaml"
+    candidates = [Path(__file__).resolve().parents[2] / name,
+                  Path(sys.prefix) / "share" / "tail_buffet_ros" / name]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "tail_buffet_ros" / name)
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise ConfigError("config: the packaged config/tail_buffet.yaml was not found (looked in "
+                      + ", ".join(str(c) for c in candidates) + "); pass --config PATH")
+
+
+def section_hash(config: TailConfig, sections: Iterable[str], salt: str = "") -> str:
+    """SHA-256 of the named config sections (canonical JSON) plus ``salt`` (code/model version)."""
+    whole = dataclasses.asdict(config)
+    payload = {name: whole[name] for name in sections}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":")) + salt
+    return hashlib.sha256(text.encode()).hexdigest()

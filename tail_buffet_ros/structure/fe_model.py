@@ -1,0 +1,189 @@
+"""Full FE solution of the tail: short- and open-circuit modes (Eq. 14), static voltage response.
+
+:func:`solve_fe_model` runs mesh -> assembly -> electrodes -> eigen -> static; :class:`FEModel`
+holds what later stages need (mesh, z-displacement of the modes on every node, modal piezo loads,
+static influence of each patch) and round-trips through the cache as plain arrays.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, fields
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import skfem
+from scipy.sparse.linalg import LinearOperator, eigsh, splu
+
+from .. import __version__
+from ..io import cache
+from ..io.config import TailConfig, section_hash
+from .assembly import assemble
+from .electrodes import ElectrodeSystem, build_electrode_system
+from .mesh import build_mesh, patch_corners, polygon_area
+
+log = logging.getLogger(__name__)
+
+#: Config sections that define the FE solution (damping and truncation are applied afterwards).
+FE_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches")
+#: Bump when the FE formulation changes, so stale cache entries are not reused.
+FE_SCHEMA = "fe-1"
+
+
+@dataclass(frozen=True)
+class FEModel:
+    """Results of the full FE model, all in SI units.
+
+    Attributes
+    ----------
+    mesh_p, mesh_t : ndarray
+        Hex mesh vertices (3, n_v) and connectivity (8, n_e).
+    freq_hz : (n_computed,)
+        Short-circuit natural frequencies (Eq. 14), ascending.
+    uz_modes : (N, n_computed)
+        z-displacement of each mass-normalised mode (Phi^T M Phi = I) at the N scalar DOFs.
+    B_modal : (n_computed, n_patches)
+        Phi^T K_u_phi T_v of Eq. (17), per volt; the modal piezo force is -B_modal V.
+    freq_open_hz : (n_open,)
+        Open-circuit (zero electrode charge) natural frequencies.
+    static_uz : (N, n_patches)
+        Static z-displacement per volt on each patch alone (superpose for any pattern).
+    capacitance_blocked : (n_patches,)
+        Blocked capacitance of each patch (F).
+    patch_area : (n_patches,)
+        Planform area of each patch (m^2).
+    n_dof : int
+        Free DOFs of the clamped coupled model (displacements + interior potentials).
+    """
+
+    mesh_p: np.ndarray
+    mesh_t: np.ndarray
+    freq_hz: np.ndarray
+    uz_modes: np.ndarray
+    B_modal: np.ndarray
+    freq_open_hz: np.ndarray
+    static_uz: np.ndarray
+    capacitance_blocked: np.ndarray
+    patch_area: np.ndarray
+    n_dof: int
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Plain arrays for the cache."""
+        return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "FEModel":
+        """Inverse of :meth:`to_arrays`."""
+        values = {f.name: arrays[f.name] for f in fields(cls)}
+        values["n_dof"] = int(values["n_dof"])
+        return cls(**values)
+
+
+def fe_cache_key(config: TailConfig) -> str:
+    """Hash of everything that defines the FE solution."""
+    salt = f"{FE_SCHEMA}|{config.modal.n_modes_computed}|{__version__}|skfem{skfem.__version__}"
+    return section_hash(config, FE_SECTIONS, salt)
+
+
+def factorize(K: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray]:
+    """Sparse LU of the (indefinite) coupled stiffness; returns its solve function.
+
+    ``MMD_ATA`` ordering: on the default tail it factors in about a third of the time of the
+    default COLAMD and with two thirds of its fill (``bench/structure_build.py`` measures it).
+    """
+    return splu(K.tocsc(), permc_spec="MMD_ATA").solve
+
+
+def lowest_modes(K: sp.spmatrix, M: sp.spmatrix, k: int,
+                 solve: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest ``k`` eigenpairs of K x = w^2 M x (M may be singular), mass-normalised, ascending.
+
+    Shift-invert about zero with ``solve`` = K^-1: the massless potential DOFs map to infinite
+    eigenvalues and are never returned. With a singular M the Lanczos vectors carry arbitrary
+    components in the null space of M (the potentials); one more step x <- K^-1 M x purifies them
+    (Nour-Omid, Parlett et al., 1987), which the modal piezo loads of Eq. (17) depend on.
+    """
+    k = min(k, K.shape[0] - 2)
+    op = LinearOperator(K.shape, matvec=solve, dtype=float)
+    w2, vecs = eigsh(K, k=k, M=M, sigma=0.0, which="LM", OPinv=op)
+    order = np.argsort(w2)
+    w2, vecs = w2[order], solve(M @ vecs[:, order])
+    vecs = vecs / np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))
+    # Fix the arbitrary sign: the largest entry of each mode is positive.
+    vecs = vecs * np.sign(vecs[np.argmax(np.abs(vecs), axis=0), np.arange(vecs.shape[1])])
+    return np.sqrt(np.maximum(w2, 0.0)), vecs
+
+
+def _open_circuit(system: ElectrodeSystem, k: int,
+                  solve: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """Frequencies with floating electrodes: V_j are extra massless unknowns, zero net charge.
+
+    The bordered stiffness [[K, B_V], [B_V^T, K_VV]] is inverted through its Schur complement, so
+    the factorisation of K is reused.
+    """
+    B = system.B_V
+    m = B.shape[1]
+    if m == 0:
+        return np.zeros(0)
+    KiB = solve(B)
+    schur = system.K_VV - B.T @ KiB
+
+    def bordered_solve(r: np.ndarray) -> np.ndarray:
+        x0 = solve(r[:-m])
+        V = np.linalg.solve(schur, r[-m:] - B.T @ x0)
+        return np.concatenate([x0 - KiB @ V, V])
+
+    K = sp.bmat([[system.K, sp.csr_matrix(B)], [sp.csr_matrix(B.T), sp.csr_matrix(system.K_VV)]],
+                format="csr")
+    M = sp.block_diag([system.M, sp.csr_matrix((m, m))], format="csr")
+    omega, _ = lowest_modes(K, M, k, bordered_solve)
+    return omega / (2 * np.pi)
+
+
+def solve_fe_model(config: TailConfig, n_open: int | None = None) -> FEModel:
+    """Build the FE model of ``config`` from scratch (see the module docstring)."""
+    t0 = time.perf_counter()
+    tm = build_mesh(config)
+    mats = assemble(config, tm)
+    system = build_electrode_system(mats, tm)
+    N = system.n_scalar
+    log.info("structure: %d elements, %d free DOFs assembled in %.1f s", tm.mesh.t.shape[1],
+             system.K.shape[0], time.perf_counter() - t0)
+    solve = factorize(system.K)
+    omega, vecs = lowest_modes(system.K, system.M, config.modal.n_modes_computed, solve)
+    log.info("structure: %d short-circuit modes at %.2f-%.1f Hz (%.1f s)", len(omega),
+             omega[0] / 2 / np.pi, omega[-1] / 2 / np.pi, time.perf_counter() - t0)
+    freq_open = _open_circuit(system, n_open or config.modal.n_modes, solve)
+    static = -solve(system.B_V) if system.B_V.shape[1] else np.zeros((system.K.shape[0], 0))
+    log.info("structure: open-circuit modes and static response done (%.1f s)",
+             time.perf_counter() - t0)
+    uz_row = np.searchsorted(system.free, np.arange(2 * N, 3 * N))
+    is_free = np.isin(np.arange(2 * N, 3 * N), system.free)
+    uz_modes = np.zeros((N, vecs.shape[1]))
+    uz_modes[is_free] = vecs[uz_row[is_free]]
+    static_uz = np.zeros((N, static.shape[1]))
+    static_uz[is_free] = static[uz_row[is_free]]
+    return FEModel(mesh_p=tm.mesh.p, mesh_t=tm.mesh.t, freq_hz=omega / (2 * np.pi), uz_modes=uz_modes,
+                   B_modal=vecs.T @ system.B_V, freq_open_hz=freq_open, static_uz=static_uz,
+                   capacitance_blocked=system.C_blocked,
+                   patch_area=np.array([polygon_area(patch_corners(config, j))
+                                        for j in range(len(config.patches))]),
+                   n_dof=system.K.shape[0])
+
+
+def load_fe_model(config: TailConfig, use_cache: bool = True) -> FEModel:
+    """The FE model of ``config``, from the cache when its key matches, else solved and stored."""
+    key = fe_cache_key(config)
+    if use_cache:
+        arrays = cache.load("structure", key)
+        if arrays is not None:
+            log.info("structure: loaded from cache %s", key[:12])
+            return FEModel.from_arrays(arrays)
+    model = solve_fe_model(config)
+    if use_cache:
+        path = cache.save("structure", key, model.to_arrays())
+        if path is not None:
+            log.info("structure: cached as %s", path)
+    return model

@@ -50,12 +50,12 @@ def fail(path: str, value: Any, allowed: str) -> typing.NoReturn:
     raise ConfigError(f"config: {path} = {value!r} is invalid; allowed: {allowed}")
 
 
-def _check_range(path: str, value: float, meta: Mapping[str, Any]) -> None:
+def _check_range(path: str, value: float, meta: Mapping[str, Any], shown: Any) -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
     bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or \
           (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
     if bad:
-        fail(path, value, describe_range(meta))
+        fail(path, shown, describe_range(meta))
 
 
 def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
@@ -79,15 +79,15 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail(path, value, "a number" + (f", {describe_range(meta)}" if meta else ""))
-        value = float(value)
-        if not math.isfinite(value):
+        number = float(value)
+        if not math.isfinite(number):
             fail(path, value, "a finite number")
-        _check_range(path, value, meta)
-        return value
+        _check_range(path, number, meta, value)
+        return number
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             fail(path, value, "an integer" + (f", {describe_range(meta)}" if meta else ""))
-        _check_range(path, value, meta)
+        _check_range(path, value, meta, value)
         return value
     if hint is bool:
         if not isinstance(value, bool):

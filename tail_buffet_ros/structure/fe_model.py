@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 import skfem
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
@@ -103,14 +104,15 @@ def lowest_modes(K: sp.spmatrix, M: sp.spmatrix, k: int,
     Shift-invert about zero with ``solve`` = K^-1: the massless potential DOFs map to infinite
     eigenvalues and are never returned. With a singular M the Lanczos vectors carry arbitrary
     components in the null space of M (the potentials); one more step x <- K^-1 M x purifies them
-    (Nour-Omid, Parlett et al., 1987), which the modal piezo loads of Eq. (17) depend on.
+    (Nour-Omid, Parlett et al., 1987), which the modal piezo loads of Eq. (17) depend on. A
+    Rayleigh-Ritz step on the purified basis then makes the modes exactly M-orthonormal.
     """
     k = min(k, K.shape[0] - 2)
     op = LinearOperator(K.shape, matvec=solve, dtype=float)
-    w2, vecs = eigsh(K, k=k, M=M, sigma=0.0, which="LM", OPinv=op)
-    order = np.argsort(w2)
-    w2, vecs = w2[order], solve(M @ vecs[:, order])
-    vecs = vecs / np.sqrt(np.einsum("ij,ij->j", vecs, M @ vecs))
+    _, vecs = eigsh(K, k=k, M=M, sigma=0.0, which="LM", OPinv=op)
+    vecs = solve(M @ vecs)
+    w2, ritz = scipy.linalg.eigh(vecs.T @ (K @ vecs), vecs.T @ (M @ vecs))
+    vecs = vecs @ ritz
     # Fix the arbitrary sign: the largest entry of each mode is positive.
     vecs = vecs * np.sign(vecs[np.argmax(np.abs(vecs), axis=0), np.arange(vecs.shape[1])])
     return np.sqrt(np.maximum(w2, 0.0)), vecs

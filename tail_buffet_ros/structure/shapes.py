@@ -44,7 +44,7 @@ class PointEvaluator:
         values, slopes = [], []
         for k in range(basis.Nbfun):
             field = basis.elem.gbasis(basis.mapping, ref, k, tind=cells)[0]
-            values.append(field.value[:, 0])
+            values.append(np.asarray(field)[:, 0])
             slopes.append(field.grad[0][:, 0])
         rows = np.tile(np.arange(len(xy)), basis.Nbfun)
         cols = basis.element_dofs[:, cells].ravel()

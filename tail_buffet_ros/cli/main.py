@@ -1,0 +1,66 @@
+"""The ``tail-buffet`` command: one subcommand per stage, each reading the same tail config.
+
+Every subcommand takes ``--config PATH`` (default: the packaged ``config/tail_buffet.yaml``),
+``--out DIR`` for artifacts and ``--json`` for a one-object machine-readable summary on stdout.
+Progress and diagnostics go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from ..exceptions import ConfigError, DimensionError
+from ..io.config import load_config
+from .model_cmd import run_model
+
+COMMANDS: dict[str, tuple[str, Callable[[argparse.Namespace], dict[str, Any]]]] = {
+    "model": ("structural FE model with piezo patches and its modal reduction (Eqs. 1-17)",
+              run_model),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``tail-buffet``."""
+    parser = argparse.ArgumentParser(prog="tail-buffet", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (help_text, _) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--config", type=Path, default=None,
+                       help="tail YAML (default: the packaged config/tail_buffet.yaml)")
+        p.add_argument("--out", type=Path, default=None, help="folder for artifacts (npz, png)")
+        p.add_argument("--json", action="store_true",
+                       help="print one JSON summary object on stdout (and nothing else)")
+        p.add_argument("--no-cache", action="store_true", help="rebuild, ignoring cached models")
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``tail-buffet``; returns the process exit code."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr,
+                        format="%(message)s")
+    logging.getLogger("skfem").setLevel(logging.WARNING)
+    logging.getLogger("matplotlib").setLevel(logging.WARNING)
+    try:
+        args.tail = load_config(args.config)
+        summary = COMMANDS[args.command][1](args)
+    except (ConfigError, DimensionError) as err:
+        print(f"tail-buffet: error: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        for key, value in summary.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,137 @@
+"""Config validation: every broken input fails with one message naming the key and the range."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from tail_buffet_ros.exceptions import ConfigError
+from tail_buffet_ros.io.config import default_config_path, load_config, parse_config, section_hash
+
+from conftest import raw_with
+
+
+def test_default_config_loads_with_paper_values():
+    cfg = load_config()
+    assert (cfg.material.E, cfg.material.nu, cfg.material.rho) == (40e9, 0.33, 2765.0)
+    assert (cfg.mesh.n_chord, cfg.mesh.n_span) == (28, 28)
+    assert len(cfg.patches) == 9 and len(cfg.sensors) == 4
+    assert cfg.piezo.name == "PIC141" and cfg.piezo.thickness == 0.0005
+
+
+def _error(raw) -> str:
+    with pytest.raises(ConfigError) as info:
+        parse_config(raw)
+    return str(info.value)
+
+
+def _set(raw, path: str, value):
+    out = copy.deepcopy(raw)
+    node = out
+    keys = path.split(".")
+    for key in keys[:-1]:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return out
+
+
+@pytest.mark.parametrize("path, value, expect", [
+    ("geometry.thickness", -0.003, r"tail.geometry.thickness = -0.003 is invalid; allowed: 0 < value (m)"),
+    ("geometry.thickness", "thick", "tail.geometry.thickness = 'thick' is invalid; allowed: a number"),
+    ("material.nu", 0.5, "tail.material.nu = 0.5 is invalid; allowed: -1 < value < 0.5"),
+    ("material.E", 0, "tail.material.E = 0 is invalid; allowed: 0 < value (Pa)"),
+    ("mesh.n_chord", 2.5, "tail.mesh.n_chord = 2.5 is invalid; allowed: an integer"),
+    ("mesh.n_span", True, "tail.mesh.n_span = True is invalid; allowed: an integer"),
+    ("piezo.voigt_order", "abaqus", "tail.piezo.voigt_order = 'abaqus' is invalid; allowed: one of 'ansys', 'ieee'"),
+    ("geometry.sweep_le_deg", float("nan"), "tail.geometry.sweep_le_deg = nan is invalid; allowed: a finite number"),
+    ("patches.0.chord_end", 1.2, "tail.patches[0].chord_end = 1.2 is invalid; allowed: 0 <= value <= 1"),
+    ("damping.ratios", [0.02], "tail.damping.ratios = [0.02] is invalid; allowed: a list of 2 values"),
+])
+def test_bad_values_name_key_and_range(default_raw, path, value, expect):
+    assert expect in _error(_set(default_raw, path, value))
+
+
+def test_unknown_key_is_rejected_with_allowed_keys(default_raw):
+    msg = _error(_set(default_raw, "geometry.thicknes", 0.003))
+    assert "unknown key tail.geometry.thicknes" in msg and "thickness" in msg
+    assert "unknown key tail.aerodynamics" in _error(raw_with(default_raw, aerodynamics={}))
+
+
+def test_missing_key_is_named(default_raw):
+    raw = copy.deepcopy(default_raw)
+    del raw["geometry"]["span"]
+    assert "missing key tail.geometry.span" in _error(raw)
+
+
+def test_patch_outside_planform(default_raw):
+    msg = _error(_set(default_raw, "patches.8.y_end", 0.6))
+    assert "patches[8] (P9).y_end = 0.6 lies outside the planform" in msg and "span = 0.5" in msg
+
+
+def test_overlapping_and_touching_patches(default_raw):
+    overlap = _set(default_raw, "patches.1.chord_start", 0.30)
+    assert "patches[0] (P1) and patches[1] (P2) overlap or touch" in _error(overlap)
+    touch = _set(default_raw, "patches.1.chord_start", 0.31)
+    assert "overlap or touch" in _error(touch)
+
+
+def test_inverted_patch_edges(default_raw):
+    msg = _error(_set(default_raw, "patches.0.y_end", 0.0))
+    assert "patch P1: y_start (0.0) must be < y_end (0.0)" in msg
+
+
+def test_point_outside_planform(default_raw):
+    msg = _error(_set(default_raw, "sensors.0", {"name": "s1", "x": 0.0, "y": 0.4}))
+    assert "sensors[0] (s1) at x = 0.0, y = 0.4 lies outside the planform" in msg
+
+
+def test_duplicate_names(default_raw):
+    assert "name 'A' is used twice" in _error(_set(default_raw, "sensors.0.name", "A"))
+
+
+def test_piezo_needs_exactly_one_form(default_raw):
+    raw = copy.deepcopy(default_raw)
+    raw["piezo"]["strain_form"] = {"s_E": [[0.0] * 6] * 6, "d": [[0.0] * 3] * 6,
+                                   "eps_T": [[0.0] * 3] * 3}
+    assert "exactly one of piezo.stress_form" in _error(raw)
+    raw = _set(default_raw, "piezo.stress_form.e", [[0.0, 0.0, 1.0]] * 5)
+    assert "piezo.e must be a 6x3 matrix" in _error(raw)
+
+
+def test_modal_counts_consistent(default_raw):
+    msg = _error(raw_with(default_raw, modal={"n_modes": 20, "n_modes_computed": 16}))
+    assert "modal.n_modes (20) must be <= modal.n_modes_computed (16)" in msg
+
+
+def test_yaml_exponent_without_dot_is_a_float(tmp_path):
+    text = tmp_path / "tail.yaml"
+    text.write_text(default_config_path().read_text().replace("E: 40.0e9", "E: 40e9"))
+    assert "E: 40e9" in text.read_text()
+    assert load_config(text).material.E == 40e9
+
+
+def test_unreadable_and_malformed_files(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("geometry: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    with pytest.raises(ConfigError, match="tail = None is invalid; allowed: a mapping"):
+        load_config(empty)
+
+
+def test_section_hash_tracks_only_named_sections(default_raw):
+    base = parse_config(default_raw)
+    damped = parse_config(_set(default_raw, "damping.ratios", [0.03, 0.03]))
+    thicker = parse_config(_set(default_raw, "geometry.thickness", 0.004))
+    sections = ("geometry", "material", "mesh", "piezo", "patches")
+    assert section_hash(base, sections) == section_hash(damped, sections)
+    assert section_hash(base, sections) != section_hash(thicker, sections)

@@ -58,6 +58,7 @@ def save(kind: str, key: str, arrays: Mapping[str, np.ndarray]) -> Path | None:
     try:
         with os.fdopen(fd, "wb") as handle:
             np.savez(handle, **arrays)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)

@@ -1,0 +1,67 @@
+"""The ``tail-buffet`` command: JSON on stdout only, artifacts, cache reuse, clear config errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from tail_buffet_ros.cli.main import main
+from tail_buffet_ros.structure import fe_model
+
+from conftest import raw_with
+
+
+@pytest.fixture()
+def coarse_config(tmp_path, default_raw):
+    path = tmp_path / "coarse.yaml"
+    path.write_text(yaml.safe_dump(raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})))
+    return path
+
+
+def test_model_json_and_artifacts(coarse_config, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["model", "--config", str(coarse_config), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["n_actuators"] == 9 and summary["n_dof"] > 0
+    freqs = summary["frequencies_hz"]
+    assert len(freqs) == 6 and freqs == sorted(freqs)
+    assert all(o > s for o, s in zip(summary["frequencies_open_circuit_hz"], freqs))
+    assert summary["static_tip_deflection_per_volt_m"] < 0
+    for name in ("modal_model.npz", "mode_shapes.png", "static_deformation.png"):
+        assert (out / name).stat().st_size > 0
+    with np.load(out / "modal_model.npz") as data:
+        assert data["B_piezo"].shape == (6, 9) and data["C_sensor"].shape == (4, 6)
+        assert list(data["patch_names"]) == [f"P{i}" for i in range(1, 10)]
+
+
+def test_second_run_reuses_the_cache(coarse_config, capsys, monkeypatch):
+    assert main(["model", "--config", str(coarse_config), "--json", "-q"]) == 0
+    first = json.loads(capsys.readouterr().out)
+
+    def no_rebuild(*_, **__):
+        raise AssertionError("the cached model was not reused")
+
+    monkeypatch.setattr(fe_model, "solve_fe_model", no_rebuild)
+    assert main(["model", "--config", str(coarse_config), "--json", "-q"]) == 0
+    assert json.loads(capsys.readouterr().out) == first
+
+
+def test_bad_config_exits_2_with_the_key(tmp_path, default_raw, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(raw_with(default_raw, material={"E": 40e9, "nu": 0.6, "rho": 2765.0})))
+    assert main(["model", "--config", str(bad), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "tail.material.nu = 0.6 is invalid; allowed: -1 < value < 0.5" in captured.err
+
+
+def test_console_stdout_is_one_json_object(coarse_config):
+    proc = subprocess.run([sys.executable, "-m", "tail_buffet_ros.cli.main", "model", "--config",
+                           str(coarse_config), "--json"], capture_output=True, text=True, check=True)
+    assert isinstance(json.loads(proc.stdout), dict)
+    assert "structure:" in proc.stderr  # progress goes to stderr

@@ -1,0 +1,83 @@
+"""Point evaluation, Rayleigh damping (Eq. 8) and the truncated modal model (Eqs. 15-17)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tail_buffet_ros.exceptions import DimensionError
+from tail_buffet_ros.structure.fe_model import solve_fe_model
+from tail_buffet_ros.structure.mesh import build_mesh, grid_with_breakpoints
+from tail_buffet_ros.structure.modal import Structure, rayleigh_coefficients
+from tail_buffet_ros.structure.shapes import PointEvaluator
+
+from conftest import plate_config
+
+
+def test_point_evaluator_reproduces_quadratic_field_and_its_slope(default_raw):
+    cfg = plate_config(default_raw, chord=0.3, span=0.2, thickness=0.002, n_chord=5, n_span=4)
+    mesh = build_mesh(cfg).mesh
+    ev = PointEvaluator(mesh.p, mesh.t)
+    x, y, _ = ev.dof_locations
+    field = 1.0 + 2.0 * x - 3.0 * y + 4.0 * x ** 2 - 5.0 * x * y + 6.0 * y ** 2
+    pts = np.array([[0.0, 0.0], [0.3, 0.2], [0.1234, 0.0567], [0.29, 0.11]])
+    val, dx = ev.operators(pts)
+    px, py = pts.T
+    np.testing.assert_allclose(val @ field, 1 + 2 * px - 3 * py + 4 * px ** 2 - 5 * px * py + 6 * py ** 2,
+                               rtol=1e-10)
+    np.testing.assert_allclose(dx @ field, 2 + 8 * px - 5 * py, rtol=1e-10)
+    with pytest.raises(DimensionError, match=r"points must be an \(n, 2\) array"):
+        ev.operators(np.zeros(3))
+
+
+def test_rayleigh_coefficients_hit_both_ratios():
+    a, b = rayleigh_coefficients((0.02, 0.03), (10.0, 100.0))
+    for zeta, f in ((0.02, 10.0), (0.03, 100.0)):
+        w = 2 * np.pi * f
+        assert a / (2 * w) + b * w / 2 == pytest.approx(zeta)
+
+
+def test_grid_includes_breakpoints_and_element_count():
+    nodes = grid_with_breakpoints([0.08, 0.31, 0.33], 0.0, 1.0, 28, "mesh.n_chord")
+    assert len(nodes) == 29 and nodes[0] == 0.0 and nodes[-1] == 1.0
+    for b in (0.08, 0.31, 0.33):
+        assert np.min(np.abs(nodes - b)) < 1e-15
+    from tail_buffet_ros.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="mesh.n_chord = 3 is invalid; allowed: at least 4"):
+        grid_with_breakpoints([0.2, 0.4, 0.6], 0.0, 1.0, 3, "mesh.n_chord")
+
+
+@pytest.fixture(scope="module")
+def strip_structure(default_raw):
+    cfg = plate_config(default_raw, chord=0.05, span=0.3, thickness=0.003, n_chord=3, n_span=24,
+                       patches=[{"name": "P", "chord_start": 0.1, "chord_end": 0.9, "y_start": 0.0,
+                                 "y_end": 0.1}])
+    return Structure(cfg, solve_fe_model(cfg))
+
+
+def test_modal_model_matrices(strip_structure):
+    mm = strip_structure.modal_model()
+    n = strip_structure.config.modal.n_modes
+    assert mm.M.shape == (n, n) and mm.B_piezo.shape == (n, 1)
+    np.testing.assert_allclose(mm.K, np.diag(mm.omega ** 2))
+    a, b = mm.rayleigh
+    np.testing.assert_allclose(mm.C, a * np.eye(n) + b * mm.K)
+    w, _ = strip_structure.mode_shapes_at(np.array([[0.05, 0.3]]))
+    np.testing.assert_allclose(mm.C_monitor, w)
+    small = mm.truncated(2)
+    assert small.n_modes == 2 and small.C_sensor.shape == (1, 2) and small.B_piezo.shape == (2, 1)
+
+
+def test_modal_piezo_load_is_modal_work_of_the_static_response(strip_structure):
+    """Phi^T B_V (Eq. 17) against the static solution: q_static = -Omega^-2 B_piezo V for all modes.
+
+    With every mode, the static tip deflection from the modes converges to the FE static one.
+    """
+    fe = strip_structure.fe
+    tip = np.array([[0.025, 0.3]])
+    w, _ = strip_structure.mode_shapes_at(tip, len(fe.freq_hz))
+    omega2 = (2 * np.pi * fe.freq_hz) ** 2
+    modal_static = (w @ (-fe.B_modal[:, 0] / omega2))[0]
+    fe_static = strip_structure.static_deflection_at(tip, np.array([1.0]))[0]
+    assert modal_static == pytest.approx(fe_static, rel=0.02)

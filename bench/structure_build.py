@@ -1,0 +1,143 @@
+"""Benchmark: build the default structural model cold and from cache; ratios against a baseline.
+
+Run: ``python bench/structure_build.py [--config PATH] [--repeat N]``. Each measurement runs in a
+fresh subprocess (so peak RSS is its own). Reported side by side:
+
+- cold build (assembly + eigen + static) and cached load of the project's pipeline;
+- assembly of the host elastic stiffness: our scalar gradient-product blocks vs skfem's
+  vector-valued ``linear_elasticity`` form (same matrix, checked);
+- eigen + open-circuit + static solves: one shared MMD_ATA factorisation vs scipy defaults
+  (``eigsh`` shift-invert factorising internally with COLAMD, twice, plus ``splu`` for statics).
+
+Targets (issue 2): cold build under 15 s, cached load under 0.5 s, on the 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def _measure(kind: str, config: str | None) -> dict:
+    from tail_buffet_ros.io.config import load_config
+
+    cfg = load_config(config)
+    if kind in ("cold", "cached"):
+        from tail_buffet_ros.structure.modal import Structure
+
+        t0 = time.perf_counter()  # libraries imported: this is the model build or load itself
+        Structure.from_config(cfg).modal_model()
+    elif kind in ("assembly_ours", "assembly_vector"):
+        import numpy as np
+        from skfem import Basis, ElementHexS2, ElementVector
+        from skfem.models.elasticity import lame_parameters, linear_elasticity
+
+        from tail_buffet_ros.structure.assembly import INTORDER, elastic_stiffness, gradient_products
+        from tail_buffet_ros.structure.materials import isotropic_stiffness
+        from tail_buffet_ros.structure.mesh import build_mesh
+
+        tm = build_mesh(cfg)
+        mat = cfg.material
+        t0 = time.perf_counter()
+        if kind == "assembly_ours":
+            host = Basis(tm.mesh, ElementHexS2(), intorder=INTORDER, elements=tm.host_elements)
+            K = elastic_stiffness(gradient_products(host), isotropic_stiffness(mat.E, mat.nu))
+            # skfem's vector basis interleaves components (3 m + a); ours is blocked (a N + m).
+            N = host.N
+            order = (np.arange(3)[None, :] * N + np.arange(N)[:, None]).ravel()
+            K = K[order][:, order]
+        else:
+            vb = Basis(tm.mesh, ElementVector(ElementHexS2()), intorder=INTORDER,
+                       elements=tm.host_elements)
+            K = linear_elasticity(*lame_parameters(mat.E, mat.nu)).assemble(vb)
+        elapsed = time.perf_counter() - t0
+        probe = np.random.default_rng(0).normal(size=K.shape[0])
+        return {"seconds": elapsed, "probe": (K @ probe).tolist()}
+    elif kind in ("solve_ours", "solve_scipy"):
+        import numpy as np
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import eigsh, splu
+
+        from tail_buffet_ros.structure.assembly import assemble
+        from tail_buffet_ros.structure.electrodes import build_electrode_system
+        from tail_buffet_ros.structure.fe_model import _open_circuit, factorize, lowest_modes
+        from tail_buffet_ros.structure.mesh import build_mesh
+
+        tm = build_mesh(cfg)
+        system = build_electrode_system(assemble(cfg, tm), tm)
+        k, m = cfg.modal.n_modes_computed, system.B_V.shape[1]
+        t0 = time.perf_counter()
+        if kind == "solve_ours":
+            solve = factorize(system.K)
+            omega, _ = lowest_modes(system.K, system.M, k, solve)
+            _open_circuit(system, cfg.modal.n_modes, solve)
+            solve(system.B_V)
+        else:
+            w2, _ = eigsh(system.K.tocsc(), k=k, M=system.M.tocsc(), sigma=0.0)
+            omega = np.sqrt(np.sort(w2))
+            Koc = sp.bmat([[system.K, sp.csr_matrix(system.B_V)],
+                           [sp.csr_matrix(system.B_V.T), sp.csr_matrix(system.K_VV)]], format="csc")
+            Moc = sp.block_diag([system.M, sp.csr_matrix((m, m))], format="csc")
+            eigsh(Koc, k=cfg.modal.n_modes, M=Moc, sigma=0.0)
+            splu(system.K.tocsc()).solve(system.B_V)
+        elapsed = time.perf_counter() - t0
+        return {"seconds": elapsed, "f1_hz": float(omega[0] / 2 / np.pi)}
+    else:
+        raise ValueError(kind)
+    return {"seconds": time.perf_counter() - t0}
+
+
+def _run(kind: str, config: str | None, cache: str) -> dict:
+    env = dict(os.environ, TAIL_BUFFET_CACHE=cache)
+    cmd = [sys.executable, __file__, "--child", kind] + (["--config", config] if config else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default=None)
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        result = _measure(args.child, args.config)
+        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(result))
+        return
+    rows = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for _ in range(args.repeat):
+            for kind in ("cold", "cached", "assembly_ours", "assembly_vector", "solve_ours",
+                         "solve_scipy"):
+                if kind == "cold":  # start from an empty cache every repeat
+                    for root, _, files in os.walk(cache):
+                        for f in files:
+                            os.unlink(os.path.join(root, f))
+                r = _run(kind, args.config, cache)
+                best = rows.get(kind)
+                if best is None or r["seconds"] < best["seconds"]:
+                    rows[kind] = r
+    for kind, r in rows.items():
+        print(f"{kind:16s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB")
+    a, v = rows["assembly_ours"], rows["assembly_vector"]
+    pa, pv = (sum(x * x for x in r["probe"]) ** 0.5 for r in (a, v))
+    diff = sum((x - y) ** 2 for x, y in zip(a["probe"], v["probe"])) ** 0.5
+    same = diff <= 1e-12 * max(pa, pv)
+    print(f"assembly speed-up vs skfem vector form: {v['seconds'] / a['seconds']:.1f}x "
+          f"(same matrix: {same})")
+    s, b = rows["solve_ours"], rows["solve_scipy"]
+    print(f"eigen+open-circuit+static speed-up vs scipy defaults: {b['seconds'] / s['seconds']:.1f}x "
+          f"(f1 {s['f1_hz']:.6f} vs {b['f1_hz']:.6f} Hz)")
+    print(f"cold build {rows['cold']['seconds']:.2f} s (target < 15 s), cached load "
+          f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -81,3 +81,23 @@ damping:
 modal:
   n_modes: 6
   n_modes_computed: 16
+
+# Motion-induced aerodynamics (Section III of [1]): doublet-lattice GAFs and their rational
+# approximation. Flight condition of [1], Section VI: V = 50 m/s, M = 0 (sea-level air).
+aero:
+  airspeed: 50.0
+  mach: 0.0
+  air_density: 1.225
+  # b_R of k = omega b_R / V; omitted: half the mean chord (0.1875 m).
+  # The clamped root stands on the fuselage (or a tunnel wall), which the flow cannot cross: it is
+  # modelled as a reflection plane with an explicit mirror-image panel grid.
+  reflection_plane: true
+  # 16 x 12 panels: chordwise boxes of 0.016-0.031 m, below 0.08 V / f at the 6th mode (145 Hz).
+  panels: {n_chord: 16, n_span: 12}
+  # [1] uses 20 points in [0.001, 1.0]; at 50 m/s that reaches only 42 Hz (mode 2). k_max = 4.0
+  # covers the six retained modes (mode 6: k = 3.4) and the buffet band; 24 log-spaced points.
+  reduced_frequencies: {k_min: 0.001, k_max: 4.0, n: 24, spacing: log}
+  # Karpel's minimum-state form with 4 lag roots (4 aerodynamic states), exact at k = 0.
+  rfa: {method: minimum_state, n_lag: 4, match_k0: true, study_max_lag: 8}
+  # Airspeeds of the stability sweep (root locus, flutter and divergence speeds).
+  sweep: {v_min: 2.0, v_max: 250.0, n: 125}

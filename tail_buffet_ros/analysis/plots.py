@@ -64,3 +64,90 @@ def plot_fields(path: Path, xy: np.ndarray, fields: np.ndarray, titles: Sequence
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_gaf_fit(path: Path, k: np.ndarray, Q: np.ndarray, fits: dict[str, tuple[np.ndarray, np.ndarray]],
+                 entries: Sequence[tuple[int, int]]) -> Path:
+    """Tabulated GAF entries (circles) against fitted curves (lines), the analogue of Fig. 6 of [1].
+
+    ``fits`` maps a label to (k_dense, Q_fit(k_dense)).
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, len(entries), figsize=(3.3 * len(entries), 5.6), squeeze=False)
+    for col, (i, j) in enumerate(entries):
+        for row, (part, name) in enumerate(((np.real, "Re"), (np.imag, "Im"))):
+            ax = axes[row, col]
+            ax.plot(k, part(Q[:, i, j]), "o", mfc="none", color="k", ms=4, label="DLM")
+            for label, (kd, Qd) in fits.items():
+                ax.plot(kd, part(Qd[:, i, j]), "-", lw=1.2, label=label)
+            ax.set_xscale("log")
+            ax.set_title(f"{name} Q[{i + 1},{j + 1}]", fontsize=9)
+            ax.set_xlabel("reduced frequency k")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_rfa_study(path: Path, rows: Sequence[dict]) -> Path:
+    """Weighted relative fit error against the number of aerodynamic states, per method."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for method, marker in (("minimum_state", "o-"), ("roger", "s--")):
+        pts = sorted((r["n_states"], r["rel_error"]) for r in rows if r["method"] == method)
+        if pts:
+            ax.semilogy(*zip(*pts), marker, label=method.replace("_", " "))
+    ax.set_xlabel("aerodynamic lag states")
+    ax.set_ylabel("weighted relative error")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_root_locus(path: Path, speeds: np.ndarray, eigenvalues: np.ndarray, f_max_hz: float,
+                    flutter_speed: float | None) -> Path:
+    """Eigenvalues of A_a over airspeed (colour), frequency against real part."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    V = np.repeat(speeds, eigenvalues.shape[1])
+    lam = eigenvalues.ravel()
+    keep = (lam.imag > np.abs(lam.real)) & (lam.imag / (2 * np.pi) < f_max_hz)  # modes, not lags
+    sc = ax.scatter(lam.real[keep], lam.imag[keep] / (2 * np.pi), c=V[keep], s=6, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="airspeed (m/s)")
+    ax.axvline(0.0, color="k", lw=0.8)
+    title = "root locus of A_a" + (f", flutter at {flutter_speed:.1f} m/s" if flutter_speed else "")
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel("Re(lambda) (1/s)")
+    ax.set_ylabel("Im(lambda) / 2 pi (Hz)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_vg(path: Path, speeds: np.ndarray, p: np.ndarray, label: str = "p-k") -> Path:
+    """Damping ratio and frequency of each mode against airspeed (V-g diagram)."""
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+    for j in range(p.shape[1]):
+        zeta = -p[:, j].real / np.abs(p[:, j])
+        ax1.plot(speeds, zeta, label=f"mode {j + 1}")
+        ax2.plot(speeds, np.abs(p[:, j].imag) / (2 * np.pi))
+    ax1.axhline(0.0, color="k", lw=0.8)
+    ax1.set_ylabel("damping ratio")
+    ax1.set_title(f"{label} solution on the tabulated GAFs", fontsize=10)
+    ax1.legend(fontsize=7, ncol=3)
+    ax2.set_xlabel("airspeed (m/s)")
+    ax2.set_ylabel("frequency (Hz)")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -16,11 +16,15 @@ from typing import Any, Callable, Sequence
 
 from ..exceptions import ConfigError, DimensionError
 from ..io.config import load_config
-from .model_cmd import run_model
+from . import aero_cmd, model_cmd
 
-COMMANDS: dict[str, tuple[str, Callable[[argparse.Namespace], dict[str, Any]]]] = {
+Runner = Callable[[argparse.Namespace], dict[str, Any]]
+#: name -> (help, runner, function adding the command's own options or None)
+COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None] | None]] = {
     "model": ("structural FE model with piezo patches and its modal reduction (Eqs. 1-17)",
-              run_model),
+              model_cmd.run_model, None),
+    "aero": ("doublet-lattice GAFs, minimum-state fit, aeroelastic state space, flutter "
+             "(Eqs. 18-30)", aero_cmd.run_aero, aero_cmd.add_arguments),
 }
 
 
@@ -28,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``tail-buffet``."""
     parser = argparse.ArgumentParser(prog="tail-buffet", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, (help_text, _) in COMMANDS.items():
+    for name, (help_text, _, add_arguments) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.add_argument("--config", type=Path, default=None,
                        help="tail YAML (default: the packaged config/tail_buffet.yaml)")
@@ -37,6 +41,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="print one JSON summary object on stdout (and nothing else)")
         p.add_argument("--no-cache", action="store_true", help="rebuild, ignoring cached models")
         p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+        if add_arguments is not None:
+            add_arguments(p)
     return parser
 
 

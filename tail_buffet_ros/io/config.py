@@ -181,6 +181,73 @@ class Damping:
 
 
 @dataclass(frozen=True)
+class Panels:
+    """Doublet-lattice panels on the fin (uniform in chord fraction and span)."""
+
+    n_chord: int = spec(16, lo=1, hi=200)
+    n_span: int = spec(12, lo=1, hi=200)
+
+
+@dataclass(frozen=True)
+class ReducedFrequencies:
+    """Reduced frequencies k = omega b_R / V of the GAF table."""
+
+    k_min: float = spec(0.001, lo=0, lo_open=True)
+    k_max: float = spec(4.0, lo=0, lo_open=True)
+    n: int = spec(24, lo=2, hi=200)
+    spacing: str = spec("log", choices=("log", "linear"))
+
+    def __post_init__(self) -> None:
+        if not self.k_min < self.k_max:
+            raise ValueError(f"aero.reduced_frequencies.k_min ({self.k_min}) must be < k_max "
+                             f"({self.k_max})")
+
+
+@dataclass(frozen=True)
+class RFA:
+    """Rational function approximation of the GAFs (Eq. 21)."""
+
+    method: str = spec("minimum_state", choices=("minimum_state", "roger"))
+    n_lag: int = spec(4, lo=1, hi=20)
+    match_k0: bool = spec(True)
+    study_max_lag: int = spec(8, lo=1, hi=20)
+
+
+@dataclass(frozen=True)
+class FlutterSweep:
+    """Airspeeds of the stability sweep (m/s)."""
+
+    v_min: float = spec(2.0, lo=0, lo_open=True, unit="m/s")
+    v_max: float = spec(250.0, lo=0, lo_open=True, unit="m/s")
+    n: int = spec(125, lo=2, hi=5000)
+
+    def __post_init__(self) -> None:
+        if not self.v_min < self.v_max:
+            raise ValueError(f"aero.sweep.v_min ({self.v_min}) must be < v_max ({self.v_max})")
+
+
+@dataclass(frozen=True)
+class Aero:
+    """Flight condition and the unsteady aerodynamic model (Section III of [1])."""
+
+    airspeed: float = spec(50.0, lo=0, lo_open=True, unit="m/s")
+    mach: float = spec(0.0, lo=0, hi=1, hi_open=True)
+    air_density: float = spec(1.225, lo=0, lo_open=True, unit="kg/m^3")
+    b_ref: float | None = spec(None, lo=0, lo_open=True, unit="m")
+    reflection_plane: bool = spec(True)
+    panels: Panels = spec(Panels())
+    reduced_frequencies: ReducedFrequencies = spec(ReducedFrequencies())
+    rfa: RFA = spec(RFA())
+    sweep: FlutterSweep = spec(FlutterSweep())
+    workers: int | None = spec(None, lo=1, hi=64)
+
+    @property
+    def dynamic_pressure(self) -> float:
+        """q_d = rho V^2 / 2 (Pa)."""
+        return 0.5 * self.air_density * self.airspeed ** 2
+
+
+@dataclass(frozen=True)
 class TailConfig:
     """A whole tail: geometry, materials, mesh, patches, measurement points, modal settings."""
 
@@ -193,6 +260,7 @@ class TailConfig:
     monitor: Point = spec()
     damping: Damping = spec()
     modal: Modal = spec(Modal())
+    aero: Aero = spec(Aero())
     description: str = spec("")
 
     def __post_init__(self) -> None:

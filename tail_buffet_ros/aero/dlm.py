@@ -1,0 +1,116 @@
+"""Pressure influence matrices of the doublet-lattice method (the only module importing panelaero).
+
+For a panel grid, Mach number and reduced frequencies this returns Q_jj(k) such that
+
+    delta_cp = Q_jj(k) (w / U),        w_j / U = -(dz/dx + i (omega / U) z)  at control points j,
+
+where delta_cp acts along the panel normal at its quarter-chord point. panelaero's ``k`` is
+omega / U (1/m): callers pass the reduced frequency k = omega b_R / U and b_R, and the conversion
+is done here. With a mirrored grid the symmetric solution is returned for the fin's panels:
+Q_sym = Q[R, R] + Q[R, L] (image normalwash equal to the fin's). Steady contributions come from
+panelaero's VLM, the oscillatory increment from its DLM kernel (Rodden et al. 1971/72, parabolic).
+Matrices are cached by a hash of the grid, Mach number, frequencies and the panelaero version.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import copy
+import hashlib
+import logging
+import multiprocessing
+import os
+import threading
+from importlib.metadata import version
+
+import numpy as np
+
+from ..io import cache
+from .panels import PanelGrid
+
+log = logging.getLogger(__name__)
+
+_saved = np.geterr()
+from panelaero import DLM, VLM  # noqa: E402  (its import switches numpy warnings off globally)
+
+np.seterr(**_saved)
+
+AIC_SCHEMA = "aic-1"
+
+
+def _symmetric(Q: np.ndarray, n_real: int, mirrored: bool) -> np.ndarray:
+    """Fin-panel response to a symmetric normalwash of fin and image: Q[R, R] + Q[R, L]."""
+    return Q[:n_real, :n_real] + Q[:n_real, n_real:] if mirrored else Q
+
+
+def _steady_influence(aerogrid: dict, mach: float) -> np.ndarray:
+    A_vlm, _ = VLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach)
+    return A_vlm
+
+
+def _oscillatory_chunk(aerogrid: dict, mach: float, omega_over_u: np.ndarray, n_real: int,
+                       mirrored: bool) -> np.ndarray:
+    """Q_jj for a few frequencies (runs in a worker process)."""
+    A_vlm = _steady_influence(aerogrid, mach)
+    out = []
+    with np.errstate(all="ignore"):  # the kernel's expected singularities
+        for kk in omega_over_u:
+            A = A_vlm + (DLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach, k=float(kk))
+                         if kk > 0 else 0.0)
+            out.append(_symmetric(-np.linalg.inv(A), n_real, mirrored))
+    return np.array(out, dtype=complex)
+
+
+def aic_cache_key(grid: PanelGrid, mach: float, omega_over_u: np.ndarray) -> str:
+    """Hash of everything that defines the influence matrices."""
+    h = hashlib.sha256()
+    for arr in (grid.corners, np.array([grid.n_real, mach]), np.asarray(omega_over_u, dtype=float)):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    h.update(f"{AIC_SCHEMA}|panelaero{version('panelaero')}|parabolic".encode())
+    return h.hexdigest()
+
+
+def pressure_influence(grid: PanelGrid, mach: float, k_reduced: np.ndarray, b_ref: float,
+                       workers: int | None = None, use_cache: bool = True) -> np.ndarray:
+    """Q_jj(k) for each reduced frequency (n_k, n_real, n_real), symmetric if mirrored.
+
+    Parameters
+    ----------
+    k_reduced : reduced frequencies k = omega b_ref / U (k = 0 gives the steady VLM solution)
+    b_ref : reference length of k (m)
+    workers : processes over the frequencies (default: the machine's cores, at most n_k)
+    """
+    if not 0.0 <= mach < 1.0:
+        raise ValueError(f"Mach number {mach}; allowed: 0 <= Mach < 1 (subsonic DLM)")
+    omega_over_u = np.asarray(k_reduced, dtype=float) / b_ref
+    key = aic_cache_key(grid, mach, omega_over_u)
+    if use_cache:
+        hit = cache.load("aic", key)
+        if hit is not None:
+            log.info("aero: influence matrices loaded from cache %s", key[:12])
+            return hit["Q"]
+    aerogrid = grid.panelaero_grid()
+    workers = max(1, min(workers or os.cpu_count() or 1, len(omega_over_u)))
+    if threading.active_count() > 1:
+        workers = 1  # forking a threaded process (a node, an executor) is unsafe: run serially
+    chunks = np.array_split(np.arange(len(omega_over_u)), workers)
+    log.info("aero: DLM on %d panels at %d reduced frequencies (%d processes)", grid.n,
+             len(omega_over_u), workers)
+    if workers == 1:
+        Q = _oscillatory_chunk(aerogrid, mach, omega_over_u, grid.n_real, grid.mirrored)
+    else:
+        ctx = multiprocessing.get_context("fork")  # no re-import of __main__, unlike spawn
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            parts = pool.map(_oscillatory_chunk, [aerogrid] * workers, [mach] * workers,
+                             [omega_over_u[c] for c in chunks], [grid.n_real] * workers,
+                             [grid.mirrored] * workers)
+            Q = np.concatenate(list(parts))
+    if use_cache:
+        cache.save("aic", key, {"Q": Q})
+    return Q
+
+
+def steady_influence(grid: PanelGrid, mach: float) -> np.ndarray:
+    """Q_jj at k = 0 (vortex lattice), symmetric if mirrored; real (n_real, n_real)."""
+    return _symmetric(-np.linalg.inv(_steady_influence(grid.panelaero_grid(), mach)), grid.n_real,
+                      grid.mirrored)

@@ -1,0 +1,111 @@
+"""Generalized aerodynamic forces Q(M, k) of Eq. (20) from the DLM and the structural modes.
+
+    F_us = q_d Q(M, k) q,    Q_hk(k) = sum_j Phi_h(f_j) A_j [Q_jj(k) w_k]_j,
+    w_k / U = -(dPhi_k/dx + i (k / b_R) Phi_k)  at the panels' control points,
+
+with f_j the panels' quarter-chord force points, A_j their areas and Q_jj the DLM pressure
+influence (delta-cp along +z per unit normalwash). Reduced frequency k = omega b_R / V.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..io.config import TailConfig, section_hash
+from ..structure.modal import Structure
+from .dlm import pressure_influence, steady_influence
+from .panels import PanelGrid, planform_grid
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class GAFTable:
+    """Tabulated GAFs: ``Q[l]`` at reduced frequency ``k[l]``; ``Q0`` the steady (k = 0) matrix."""
+
+    k: np.ndarray
+    Q: np.ndarray
+    Q0: np.ndarray
+    b_ref: float
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes of the table."""
+        return self.Q.shape[1]
+
+    def truncated(self, n: int) -> "GAFTable":
+        """The first ``n`` modes only."""
+        return GAFTable(k=self.k, Q=self.Q[:, :n, :n], Q0=self.Q0[:n, :n], b_ref=self.b_ref)
+
+
+def reduced_frequencies(config: TailConfig) -> np.ndarray:
+    """The configured reduced frequencies (ascending)."""
+    rf = config.aero.reduced_frequencies
+    if rf.spacing == "log":
+        return np.geomspace(rf.k_min, rf.k_max, rf.n)
+    return np.linspace(rf.k_min, rf.k_max, rf.n)
+
+
+def reference_length(config: TailConfig) -> float:
+    """b_R: the configured value, or half of the mean geometric chord."""
+    return config.aero.b_ref if config.aero.b_ref is not None else 0.5 * config.geometry.mean_chord
+
+
+def fin_grid(config: TailConfig) -> PanelGrid:
+    """The configured panel grid on the fin (with its image when the root is a reflection plane)."""
+    a = config.aero
+    return planform_grid(config.geometry, a.panels.n_chord, a.panels.n_span, a.reflection_plane)
+
+
+def modal_normalwash(structure: Structure, grid: PanelGrid, n_modes: int) -> tuple[np.ndarray, ...]:
+    """Mode values at force points, values and x-slopes at control points (n_real, n_modes)."""
+    n = grid.n_real
+    w_force, _ = structure.mode_shapes_at(grid.force_points[:n, :2], n_modes)
+    w_ctrl, slope_ctrl = structure.mode_shapes_at(grid.control_points[:n, :2], n_modes)
+    return w_force, w_ctrl, slope_ctrl
+
+
+def generalized_forces(Qjj: np.ndarray, k: np.ndarray, b_ref: float, grid: PanelGrid,
+                       w_force: np.ndarray, w_ctrl: np.ndarray, slope_ctrl: np.ndarray) -> np.ndarray:
+    """Q(k) (n_k, n_modes, n_modes) from pressure influence matrices, Eq. (20)."""
+    weighted = (grid.areas[:grid.n_real, None] * w_force).T  # Phi_f^T diag(A)
+    out = np.empty((len(k), w_force.shape[1], w_force.shape[1]), dtype=complex)
+    for l, kl in enumerate(k):
+        normalwash = -(slope_ctrl + 1j * (kl / b_ref) * w_ctrl)
+        out[l] = weighted @ (Qjj[l] @ normalwash)
+    return out
+
+
+def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None,
+              use_cache: bool = True) -> GAFTable:
+    """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed)."""
+    n = n_modes or len(structure.fe.freq_hz)
+    grid = fin_grid(config)
+    k = reduced_frequencies(config)
+    b_ref = reference_length(config)
+    Qjj = pressure_influence(grid, config.aero.mach, k, b_ref, workers=config.aero.workers,
+                             use_cache=use_cache)
+    shapes = modal_normalwash(structure, grid, n)
+    Q = generalized_forces(Qjj, k, b_ref, grid, *shapes)
+    Q0 = generalized_forces(steady_influence(grid, config.aero.mach)[None], np.zeros(1), b_ref, grid,
+                            *shapes)[0].real
+    return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
+
+
+def aero_cache_key(config: TailConfig, salt: str = "") -> str:
+    """Hash of the config sections that define the aerodynamic model (structure included)."""
+    return section_hash(config, ("geometry", "material", "mesh", "piezo", "patches", "modal", "aero"),
+                        salt)
+
+
+def lift_curve_slope(grid: PanelGrid, mach: float) -> float:
+    """Steady lift-curve slope of the rigid fin (1/rad), on the fin's planform area.
+
+    Uniform angle of attack: z = -alpha x, so w/U = alpha at every control point.
+    """
+    n = grid.n_real
+    dcp = steady_influence(grid, mach) @ np.ones(n)
+    return float(dcp @ grid.areas[:n] / grid.areas[:n].sum())

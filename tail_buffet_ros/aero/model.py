@@ -1,0 +1,73 @@
+"""The aerodynamic stage of a tail config: GAF table, cached rational fit, aeroelastic system.
+
+:func:`build_aero_model` is what the later stages (buffet, control, simulation, nodes) call.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..io import cache
+from ..io.config import TailConfig
+from ..structure.modal import ModalModel, Structure
+from .aeroelastic import AeroelasticSystem, aeroelastic_state_space
+from .gaf import GAFTable, aero_cache_key, gaf_table
+from .rfa import RationalApproximation, fit_rfa
+
+log = logging.getLogger(__name__)
+
+RFA_SCHEMA = "rfa-1"
+
+
+@dataclass(frozen=True)
+class AeroModel:
+    """Structure, modal model, GAF table and fit of one tail at its configured flight condition."""
+
+    structure: Structure
+    modal: ModalModel
+    table: GAFTable
+    rfa: RationalApproximation
+
+    @property
+    def config(self) -> TailConfig:
+        """The tail config."""
+        return self.structure.config
+
+    def system(self, airspeed: float | None = None) -> AeroelasticSystem:
+        """Eq. (27) at ``airspeed`` (default: the configured one)."""
+        a = self.config.aero
+        return aeroelastic_state_space(self.modal, self.rfa, airspeed or a.airspeed, a.air_density,
+                                       self.table.b_ref)
+
+
+def cached_fit(config: TailConfig, table: GAFTable, method: str, n_lag: int, match_k0: bool,
+               use_cache: bool = True) -> RationalApproximation:
+    """Fit (or load) the rational approximation of ``table``; keyed by the config and settings."""
+    key = aero_cache_key(config, f"{RFA_SCHEMA}|{method}|{n_lag}|{match_k0}|{table.n_modes}")
+    if use_cache:
+        hit = cache.load("rfa", key)
+        if hit is not None:
+            return RationalApproximation(method=str(hit["method"]), n_lag=int(hit["n_lag"]),
+                                         rel_error=float(hit["rel_error"]),
+                                         **{k: hit[k] for k in ("A0", "A1", "A2", "D", "E", "R")})
+    approx = fit_rfa(table, method, n_lag, match_k0)
+    if use_cache:
+        cache.save("rfa", key, {f.name: np.asarray(getattr(approx, f.name)) for f in fields(approx)})
+    return approx
+
+
+def build_aero_model(config: TailConfig, n_modes: int | None = None,
+                     use_cache: bool = True) -> AeroModel:
+    """Structure, GAFs and the configured fit for ``n_modes`` (default ``modal.n_modes``)."""
+    structure = Structure.from_config(config, use_cache=use_cache)
+    n = n_modes or config.modal.n_modes
+    modal = structure.modal_model(n)
+    table = gaf_table(config, structure, n, use_cache=use_cache)
+    r = config.aero.rfa
+    approx = cached_fit(config, table, r.method, r.n_lag, r.match_k0, use_cache)
+    log.info("aero: %s fit, %d lag states, weighted error %.2f %%", approx.method, approx.n_states,
+             100 * approx.rel_error)
+    return AeroModel(structure=structure, modal=modal, table=table, rfa=approx)

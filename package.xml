@@ -15,7 +15,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- scikit-fem has no rosdep key: it installs from requirements.txt with pip. -->
+  <exec_depend>python3-threadpoolctl</exec_depend>
+  <!-- scikit-fem and panelaero have no rosdep keys: they install from requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -49,3 +49,19 @@ def _isolated_cache(tmp_path_factory):
     mp.setenv("TAIL_BUFFET_CACHE", str(tmp_path_factory.mktemp("cache")))
     yield
     mp.undo()
+
+
+def coarse_aero_config(raw: dict, sweep_le_deg: float | None = None, **aero) -> TailConfig:
+    """The default tail on coarse structural and aerodynamic grids (seconds to build)."""
+    geometry = dict(raw["geometry"])
+    if sweep_le_deg is not None:
+        geometry["sweep_le_deg"] = sweep_le_deg
+    a = copy.deepcopy(raw["aero"])
+    a.update({"panels": {"n_chord": 8, "n_span": 6},
+              "reduced_frequencies": {"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"}})
+    a.update(aero)
+    out = raw_with(raw, geometry=geometry, mesh={"n_chord": 10, "n_span": 10}, aero=a)
+    if sweep_le_deg is not None:  # keep the points on the re-swept planform
+        out["sensors"] = [{"name": "s1", "x": 0.1, "y": 0.25}, {"name": "s2", "x": 0.25, "y": 0.25}]
+        out["monitor"] = {"name": "A", "x": 0.0 if sweep_le_deg < 0 else 0.5, "y": 0.5}
+    return parse_config(out)

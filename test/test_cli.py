@@ -65,3 +65,25 @@ def test_console_stdout_is_one_json_object(coarse_config):
                            str(coarse_config), "--json"], capture_output=True, text=True, check=True)
     assert isinstance(json.loads(proc.stdout), dict)
     assert "structure:" in proc.stderr  # progress goes to stderr
+
+
+def test_aero_json_and_export(tmp_path, default_raw, capsys):
+    raw = raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})
+    raw["aero"] = dict(raw["aero"], panels={"n_chord": 8, "n_span": 6},
+                       reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"})
+    path = tmp_path / "coarse_aero.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    export = tmp_path / "exp" / "aero.npz"
+    assert main(["aero", "--config", str(path), "--json", "--export", str(export)]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert len(s["reduced_frequencies"]) == 12
+    assert s["rfa"]["method"] == "minimum_state" and s["rfa"]["n_lag"] == 4
+    assert 0 < s["rfa"]["rel_error"] < 0.05 and 0 < s["roger"]["rel_error"] < 0.05
+    assert s["roger"]["n_states"] == 4 * 6
+    assert s["reflection_plane"] is True and s["cl_alpha_per_rad"] > 2.5
+    assert s["divergence_speed_m_s"] is None and s["flutter_speed_m_s"] > 50
+    with np.load(export) as data:
+        assert data["Q"].shape == (12, 6, 6) and data["R"].shape == (4, 4)
+        for key in ("k", "A0", "A1", "A2", "D", "E", "b_ref", "V", "q_dyn"):
+            assert key in data.files
+        assert np.all(np.diag(data["R"]) < 0)

@@ -24,6 +24,7 @@ import threading
 from importlib.metadata import version
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..io import cache
 from .panels import PanelGrid
@@ -49,11 +50,13 @@ def _steady_influence(aerogrid: dict, mach: float) -> np.ndarray:
 
 
 def _oscillatory_chunk(aerogrid: dict, mach: float, omega_over_u: np.ndarray, n_real: int,
-                       mirrored: bool) -> np.ndarray:
-    """Q_jj for a few frequencies (runs in a worker process)."""
+                       mirrored: bool, blas_threads: int | None = None) -> np.ndarray:
+    """Q_jj for a few frequencies (runs in a worker process, one BLAS thread per worker)."""
     A_vlm = _steady_influence(aerogrid, mach)
     out = []
-    with np.errstate(all="ignore"):  # the kernel's expected singularities
+    # The kernel's singularities are expected (panelaero's own comment); BLAS threads of parallel
+    # workers would only compete for the same cores.
+    with np.errstate(all="ignore"), threadpool_limits(blas_threads):
         for kk in omega_over_u:
             A = A_vlm + (DLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach, k=float(kk))
                          if kk > 0 else 0.0)
@@ -103,7 +106,7 @@ def pressure_influence(grid: PanelGrid, mach: float, k_reduced: np.ndarray, b_re
         with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
             parts = pool.map(_oscillatory_chunk, [aerogrid] * workers, [mach] * workers,
                              [omega_over_u[c] for c in chunks], [grid.n_real] * workers,
-                             [grid.mirrored] * workers)
+                             [grid.mirrored] * workers, [1] * workers)
             Q = np.concatenate(list(parts))
     if use_cache:
         cache.save("aic", key, {"Q": Q})

@@ -1,0 +1,146 @@
+"""Benchmark: GAF + RFA of the default tail, cold and cached, with ratios against baselines.
+
+Run: ``python bench/aero_build.py [--config PATH]``. Each measurement runs in a fresh subprocess
+sharing one temporary cache (the structural model is built once first and is not timed here).
+
+- cold: DLM influence matrices + GAFs + minimum-state fit, empty aero caches;
+- cached: the same from the cache;
+- DLM: ours (panelaero kernel, frequencies over worker processes) vs panelaero's own
+  ``calc_Qjjs`` loop on the same mirrored grid, serial (same matrices, checked);
+- minimum-state fit: variable projection with the analytic Jacobian vs a plain joint least
+  squares over all coefficients with finite-difference Jacobians (same error, checked).
+
+Targets (issue 3): cold under 10 s, cached under 0.5 s on the 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def _measure(kind: str, config: str | None) -> dict:
+    import numpy as np
+
+    from tail_buffet_ros.aero import gaf
+    from tail_buffet_ros.aero.model import build_aero_model
+    from tail_buffet_ros.io.config import load_config
+    from tail_buffet_ros.structure.modal import Structure
+
+    cfg = load_config(config)
+    if kind == "structure":
+        Structure.from_config(cfg)
+        return {"seconds": 0.0}
+    if kind in ("cold", "cached"):
+        t0 = time.perf_counter()
+        m = build_aero_model(cfg)
+        return {"seconds": time.perf_counter() - t0, "rel_error": m.rfa.rel_error}
+    grid, k, b = gaf.fin_grid(cfg), gaf.reduced_frequencies(cfg), gaf.reference_length(cfg)
+    if kind in ("dlm_ours", "dlm_panelaero"):
+        from tail_buffet_ros.aero.dlm import DLM, pressure_influence
+
+        t0 = time.perf_counter()
+        if kind == "dlm_ours":
+            Q = pressure_influence(grid, cfg.aero.mach, k, b, use_cache=False)
+        else:
+            n = grid.n_real
+            with np.errstate(all="ignore"):
+                Qf = DLM.calc_Qjjs(grid.panelaero_grid(), [cfg.aero.mach], k / b)[0]
+            Q = Qf[:, :n, :n] + Qf[:, :n, n:]
+        return {"seconds": time.perf_counter() - t0, "checksum": float(np.abs(Q).sum())}
+    if kind in ("fit_ours", "fit_plain"):
+        from scipy.optimize import least_squares
+
+        from tail_buffet_ros.aero import rfa
+
+        table = gaf.gaf_table(cfg, Structure.from_config(cfg), cfg.modal.n_modes)
+        m = cfg.aero.rfa.n_lag
+        t0 = time.perf_counter()
+        if kind == "fit_ours":
+            error = rfa.fit_minimum_state(table, m).rel_error
+        else:
+            W = rfa.entry_weights(table.Q)
+            n, kk, Q = table.n_modes, table.k, table.Q
+            s = 1j * kk
+            start = rfa.fit_roger(table, m)  # same kind of start: Roger's roots and rank-1 lags
+
+            def unpack(p):
+                A1, A2 = p[:n * n].reshape(n, n), p[n * n:2 * n * n].reshape(n, n)
+                D = p[2 * n * n:2 * n * n + n * m].reshape(n, m)
+                E = p[2 * n * n + n * m:2 * n * n + 2 * n * m].reshape(m, n)
+                return A1, A2, D, E, np.exp(p[-m:])
+
+            def residual(p):
+                A1, A2, D, E, g = unpack(p)
+                lag = s[:, None] / (s[:, None] + g[None])
+                fit = (table.Q0[None] + s[:, None, None] * A1 + (s ** 2)[:, None, None] * A2
+                       + np.einsum("im,lm,mj->lij", D, lag, E))
+                d = W * (fit - Q)
+                return np.concatenate([d.real.ravel(), d.imag.ravel()])
+
+            svds = [np.linalg.svd(L) for L in np.split(start.D, m, axis=1)]
+            D = np.column_stack([u[:, 0] * np.sqrt(sv[0]) for u, sv, _ in svds])
+            E = np.vstack([vt[0] * np.sqrt(sv[0]) for _, sv, vt in svds])
+            p0 = np.concatenate([start.A1.ravel(), start.A2.ravel(), D.ravel(), E.ravel(),
+                                 np.log(-start.R[::n])])
+            lo, hi = np.full(p0.shape, -np.inf), np.full(p0.shape, np.inf)
+            lo[-m:], hi[-m:] = np.log(rfa.ROOT_BOUNDS * kk.max())
+            p0[-m:] = np.clip(p0[-m:], lo[-m:] + 1e-9, hi[-m:] - 1e-9)
+            sol = least_squares(residual, p0, bounds=(lo, hi), method="trf", x_scale="jac",
+                                ftol=rfa.FIT_TOL, xtol=rfa.FIT_TOL, max_nfev=100 * len(p0))
+            r = residual(sol.x)
+            ref = W * Q
+            error = float(np.linalg.norm(r) / np.linalg.norm(np.concatenate([ref.real.ravel(),
+                                                                            ref.imag.ravel()])))
+        return {"seconds": time.perf_counter() - t0, "rel_error": error}
+    raise ValueError(kind)
+
+
+def _run(kind: str, config: str | None, cache: str) -> dict:
+    env = dict(os.environ, TAIL_BUFFET_CACHE=cache)
+    cmd = [sys.executable, __file__, "--child", kind] + (["--config", config] if config else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default=None)
+    parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        result = _measure(args.child, args.config)
+        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(result))
+        return
+    rows = {}
+    with tempfile.TemporaryDirectory() as cache:
+        _run("structure", args.config, cache)
+        for kind in ("cold", "cached", "dlm_ours", "dlm_panelaero", "fit_ours", "fit_plain"):
+            if kind == "cold":
+                for sub in ("aic", "rfa"):
+                    shutil.rmtree(os.path.join(cache, sub), ignore_errors=True)
+            rows[kind] = _run(kind, args.config, cache)
+    for kind, r in rows.items():
+        extra = f"   rel_error {r['rel_error']:.5f}" if "rel_error" in r else ""
+        print(f"{kind:14s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB{extra}")
+    d, p = rows["dlm_ours"], rows["dlm_panelaero"]
+    same = abs(d["checksum"] / p["checksum"] - 1) < 1e-10
+    print(f"DLM speed-up vs panelaero calc_Qjjs (serial): {p['seconds'] / d['seconds']:.1f}x "
+          f"(same matrices: {same})")
+    f, g = rows["fit_ours"], rows["fit_plain"]
+    print(f"minimum-state fit speed-up vs plain finite-difference least squares: "
+          f"{g['seconds'] / f['seconds']:.1f}x (errors {f['rel_error']:.5f} vs {g['rel_error']:.5f})")
+    print(f"cold GAF + RFA {rows['cold']['seconds']:.2f} s (target < 10 s), cached "
+          f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""Doublet-lattice aerodynamics against outside truth.
+
+- Theodorsen's two-dimensional unsteady thin-airfoil theory (Theodorsen, NACA Report 496, 1935):
+  the strip next to the plane of symmetry of an aspect-ratio-40 rectangular wing in plunge and in
+  pitch about mid-chord, at k = 0.1, 0.5, 1.0 (k on the half chord b).
+- Steady limit: the DLM as k -> 0 equals panelaero's vortex lattice.
+- Lift-curve slope of a rectangular AR = 2 flat plate from lifting-surface theory, 2.47 per rad
+  (e.g. the lifting-surface solutions tabulated by Lawrence, J. Aeronaut. Sci. 18, 1951, and
+  by Wagner's kernel method); the Helmbold-Diederich formula 2 pi A / (2 + sqrt(A^2 + 4)) = 2.60
+  is its known upper approximation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.special import hankel2
+
+from tail_buffet_ros.aero.dlm import pressure_influence, steady_influence
+from tail_buffet_ros.aero.gaf import lift_curve_slope
+from tail_buffet_ros.aero.panels import planform_grid
+from tail_buffet_ros.io.config import Geometry
+
+B = 0.5          # half chord of the unit-chord wing
+SEMISPAN = 20.0  # mirrored at the root: aspect ratio 40
+K_VALUES = np.array([0.1, 0.5, 1.0])
+
+
+def theodorsen(k: float) -> complex:
+    """C(k) = H1(k) / (H1(k) + i H0(k)), Hankel functions of the second kind."""
+    h1, h0 = hankel2(1, k), hankel2(0, k)
+    return h1 / (h1 + 1j * h0)
+
+
+def theodorsen_coefficients(k: float) -> dict[str, complex]:
+    """Lift and mid-chord moment per unit amplitude; z up, alpha nose-up, a = 0.
+
+    CL = L / (q 2b), CM = M / (rho U^2 b^2) = M / (2 q b^2) (nose-up positive):
+    plunge z = h:  CL = (pi k^2 - 2 pi i k C) h / b,  CM = -pi i k C h / b
+    pitch alpha:   CL = 2 pi C + i pi k (1 + C),      CM = pi (k^2 / 8 - i k / 2) + pi C (1 + i k / 2)
+    """
+    C = theodorsen(k)
+    return {"plunge_L": (np.pi * k ** 2 - 2j * np.pi * k * C) / B, "plunge_M": -1j * np.pi * k * C / B,
+            "pitch_L": 2 * np.pi * C + 1j * np.pi * k * (1 + C),
+            "pitch_M": np.pi * (k ** 2 / 8 - 0.5j * k) + np.pi * C * (1 + 0.5j * k)}
+
+
+def strip_errors(n_chord: int) -> dict[str, np.ndarray]:
+    """Relative errors of the root strip's lift and moment against Theodorsen at K_VALUES.
+
+    Spanwise strips grow geometrically (ratio 1.25) from a root strip of 2 chordwise boxes.
+    """
+    stations = [0.0]
+    width = 2.0 / n_chord
+    while stations[-1] + width < SEMISPAN:
+        stations.append(stations[-1] + width)
+        width *= 1.25
+    stations[-1] = SEMISPAN
+    geo = Geometry(root_chord=2 * B, tip_chord=2 * B, span=SEMISPAN, sweep_le_deg=0.0, thickness=0.01)
+    grid = planform_grid(geo, n_chord, len(stations) - 1, True, np.array(stations))
+    Q = pressure_influence(grid, 0.0, K_VALUES, B, use_cache=False)
+    n = grid.n_real
+    x_ctrl, x_force, area = grid.control_points[:n, 0], grid.force_points[:n, 0], grid.areas[:n]
+    strip, dy, x_mid = np.arange(n_chord), stations[1], B
+    errors = {key: [] for key in ("plunge_L", "plunge_M", "pitch_L", "pitch_M")}
+    for l, k in enumerate(K_VALUES):
+        ref = theodorsen_coefficients(k)
+        # w/U = -(dz/dx + i (k/b) z): plunge z = 1; pitch z = -(x - x_mid)
+        for name, w in (("plunge", -1j * (k / B) * np.ones(n)),
+                        ("pitch", 1.0 + 1j * (k / B) * (x_ctrl - x_mid))):
+            dcp = (Q[l] @ w)[strip] * area[strip]
+            CL = dcp.sum() / dy / (2 * B)
+            CM = (dcp * (x_mid - x_force[strip])).sum() / dy / (2 * B ** 2)
+            errors[f"{name}_L"].append(abs(CL / ref[f"{name}_L"] - 1))
+            errors[f"{name}_M"].append(abs(CM / ref[f"{name}_M"] - 1))
+    return {key: np.array(v) for key, v in errors.items()}
+
+
+@pytest.fixture(scope="module")
+def theodorsen_errors():
+    return {n: strip_errors(n) for n in (8, 16)}
+
+
+def test_lift_matches_theodorsen_within_3_percent(theodorsen_errors):
+    fine = theodorsen_errors[16]
+    assert np.all(fine["plunge_L"] < 0.03) and np.all(fine["pitch_L"] < 0.03)
+
+
+def test_moment_matches_theodorsen_within_5_percent_and_converges(theodorsen_errors):
+    coarse, fine = theodorsen_errors[8], theodorsen_errors[16]
+    assert np.all(fine["plunge_M"] < 0.05) and np.all(fine["pitch_M"] < 0.05)
+    # Halving the chordwise box at k = 1 must shrink the moment error markedly (first order).
+    assert fine["plunge_M"][-1] < 0.6 * coarse["plunge_M"][-1]
+    assert fine["pitch_M"][-1] < 0.6 * coarse["pitch_M"][-1]
+
+
+def test_dlm_tends_to_vlm_as_k_goes_to_zero():
+    geo = Geometry(root_chord=0.5, tip_chord=0.25, span=0.5, sweep_le_deg=30.0, thickness=0.003)
+    grid = planform_grid(geo, 6, 6, True)
+    Q = pressure_influence(grid, 0.0, np.array([1e-5]), 0.1875, use_cache=False)[0]
+    Q_vlm = steady_influence(grid, 0.0)
+    assert np.linalg.norm(Q - Q_vlm) < 1e-3 * np.linalg.norm(Q_vlm)
+
+
+def test_rectangular_ar2_lift_slope_matches_lifting_surface_theory():
+    """Uniform boxes converge like 1/N: Richardson extrapolation of N = 16 and 32."""
+    geo = Geometry(root_chord=1.0, tip_chord=1.0, span=1.0, sweep_le_deg=0.0, thickness=0.01)
+    coarse, fine = (lift_curve_slope(planform_grid(geo, n, n, True), 0.0) for n in (16, 32))
+    assert 2.47 < fine < coarse < 2.6
+    assert 2 * fine - coarse == pytest.approx(2.47, rel=0.015)
+
+
+def test_mirrored_grid_equals_explicit_full_wing():
+    """The reflection plane (image panels) gives the same fin pressures as modelling both halves."""
+    half = Geometry(root_chord=0.5, tip_chord=0.5, span=0.5, sweep_le_deg=0.0, thickness=0.003)
+    mirrored = planform_grid(half, 4, 5, True)
+    k = np.array([0.3])
+    Q_sym = pressure_influence(mirrored, 0.0, k, 0.25, use_cache=False)[0]
+    # Same panels as one grid, symmetric normalwash imposed explicitly on both halves.
+    full = planform_grid(half, 4, 5, False)
+    import dataclasses
+
+    both = dataclasses.replace(full, corners=mirrored.corners, n_real=mirrored.n)
+    Q_full = pressure_influence(both, 0.0, k, 0.25, use_cache=False)[0]
+    w = np.random.default_rng(0).normal(size=mirrored.n_real)
+    np.testing.assert_allclose(Q_sym @ w, (Q_full @ np.concatenate([w, w]))[:mirrored.n_real],
+                               rtol=1e-10)

@@ -31,7 +31,9 @@ case "${1:-main}" in
     ;;
   main)
     shift || true
-    exec "$VENV/bin/tail-buffet" model --out out "$@"
+    # Structural model (Eqs. 1-17), then the aeroelastic model (Eqs. 18-30); artifacts in out/.
+    "$VENV/bin/tail-buffet" model --out out/model "$@"
+    exec "$VENV/bin/tail-buffet" aero --out out/aero "$@"
     ;;
   *)
     echo "usage: ./run.sh [main|test] [extra args]" >&2

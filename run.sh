@@ -24,7 +24,9 @@ else
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps .
 fi
 
-case "${1:-main}" in
+mode=${1:-main}
+case "$mode" in -*) mode=main; set -- main "$@" ;; esac
+case "$mode" in
   test)
     shift || true
     cd test && exec "../$VENV/bin/python" -m pytest -q -p no:cacheprovider --rootdir=.. "$@" .

@@ -33,9 +33,10 @@ case "$mode" in
     ;;
   main)
     shift || true
-    # Structural model (Eqs. 1-17), then the aeroelastic model (Eqs. 18-30); artifacts in out/.
+    # Structural model (Eqs. 1-17), aeroelastic model (Eqs. 18-30), buffet loads (Eqs. 31-53).
     "$VENV/bin/tail-buffet" model --out out/model "$@"
-    exec "$VENV/bin/tail-buffet" aero --out out/aero "$@"
+    "$VENV/bin/tail-buffet" aero --out out/aero "$@"
+    exec "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
     ;;
   *)
     echo "usage: ./run.sh [main|test] [extra args]" >&2

@@ -101,3 +101,32 @@ aero:
   rfa: {method: minimum_state, n_lag: 4, match_k0: true, study_max_lag: 8}
   # Airspeeds of the stability sweep (root locus, flutter and divergence speeds).
   sweep: {v_min: 2.0, v_max: 250.0, n: 125}
+
+# Random buffet loads (Section IV of [1]): cross-PSD of the normal forces at key points of the
+# rigid fin, its POD and rational colorizing filters driven by unit white noise.
+# Convention: two-sided PSDs in rad/s (variance = integral / 2 pi).
+buffet:
+  source: synthetic          # or: file (a measured S_FF, see tail_buffet_ros/io/psd_file.py)
+  # file: measured_sff.npz   # path relative to this YAML
+  points: {n_chord: 4, n_span: 4}       # 16 key points, each with its tributary area
+  synthetic:
+    shape: bandpass          # second-order band-pass pressure spectrum (vonkarman: -5/3 decay)
+    cp_rms: 0.1              # rms buffet pressure / dynamic pressure
+    # Peak at n = f c_ref / V = 0.6, inside the 0.5-0.9 range of burst-vortex buffet, with c_ref
+    # the mean chord of the wing whose vortices buffet the fin (1.2 m): f_p = 25 Hz, between
+    # mode 1 (10.6 Hz) and mode 3 (52 Hz), next to mode 2 (34 Hz). On the fin's own mean chord
+    # (0.375 m) the same peak is n = 0.19.
+    peak_frequency_parameter: 0.6
+    reference_chord: 1.2
+    bandwidth: 0.5           # damping ratio of the band-pass shape (a broad peak)
+    # Davenport decay constants: correlation length V / (c f) = 0.67 m at the peak, larger than
+    # the fin: large-scale, partly coherent vortex-wake pressures.
+    coherence: {chordwise: 3.0, spanwise: 3.0}
+    # Convective phase exp(-i w dx / U_c) is available (convection_speed_ratio = U_c / V) but off:
+    # rational filters need high orders to follow its delays over the whole band (order 8 still
+    # leaves 8.5 % error at U_c = 0.7 V).
+    convection_speed_ratio: null
+  band_hz: [0.5, 200.0]      # covers the six retained modes (up to 145 Hz)
+  n_frequencies: 400
+  energy_fraction: 0.99      # POD modes kept: the smallest set with 99 % of the band energy
+  filter_order: 4            # degree of each filter's denominator a_i(s)

@@ -7,3 +7,7 @@ class ConfigError(ValueError):
 
 class DimensionError(ValueError):
     """An array has the wrong shape for the role it is given."""
+
+
+class DataFileError(ValueError):
+    """An input data file (e.g. a measured cross-PSD) is unreadable or violates its format."""

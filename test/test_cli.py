@@ -87,3 +87,30 @@ def test_aero_json_and_export(tmp_path, default_raw, capsys):
         for key in ("k", "A0", "A1", "A2", "D", "E", "b_ref", "V", "q_dyn"):
             assert key in data.files
         assert np.all(np.diag(data["R"]) < 0)
+
+
+def test_buffet_json_and_exports(tmp_path, capsys):
+    export, psd = tmp_path / "b" / "buffet.npz", tmp_path / "b" / "sff.npz"
+    assert main(["buffet", "--json", "--export", str(export), "--export-psd", str(psd)]) == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("n_points", "retained_modes", "energy_fraction", "filter_order", "psd_rel_error"):
+        assert key in s
+    assert s["n_points"] == 16 and s["energy_fraction"] >= s["energy_fraction_target"]
+    assert s["filters_stable"] and s["psd_rel_error"] < 0.05
+    assert 0.5 <= s["frequency_parameter"] <= 0.9
+    with np.load(export) as data:
+        n_w = s["retained_modes"] * s["filter_order"]
+        assert data["A_w"].shape == (n_w, n_w) and data["C_w"].shape == (16, n_w)
+        assert data["S_FF"].shape[1:] == (16, 16) and data["points"].shape == (16, 3)
+    with np.load(psd) as data:
+        assert set(data.files) >= {"omega", "S_FF", "points"}
+
+
+def test_bad_buffet_file_exits_2(tmp_path, default_raw, capsys):
+    raw = raw_with(default_raw)
+    raw["buffet"] = dict(raw["buffet"], source="file", file="missing.npz")
+    path = tmp_path / "tail.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert main(["buffet", "--config", str(path), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "buffet file" in err and "missing.npz does not exist" in err

@@ -151,3 +151,57 @@ def plot_vg(path: Path, speeds: np.ndarray, p: np.ndarray, label: str = "p-k") -
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[tuple[int, int]],
+                 natural_hz: Sequence[float], fitted: np.ndarray | None = None,
+                 title: str = "") -> Path:
+    """Auto-spectra S_ii (two-sided, rad/s) and coherences |S_ij|^2 / (S_ii S_jj) against hertz.
+
+    ``fitted`` (same shape as S) is drawn dashed over the target; natural frequencies are marked.
+    """
+    plt = _pyplot()
+    f = omega / (2 * np.pi)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    points = sorted({i for pair in pairs for i in pair})
+    for i in points:
+        line, = ax1.semilogy(f, S[:, i, i].real, label=f"point {i}")
+        if fitted is not None:
+            ax1.semilogy(f, fitted[:, i, i].real, "--", color=line.get_color())
+    for i, j in pairs:
+        coh = np.abs(S[:, i, j]) ** 2 / (S[:, i, i].real * S[:, j, j].real)
+        line, = ax2.plot(f, coh, label=f"points {i}-{j}")
+        if fitted is not None:
+            cf = np.abs(fitted[:, i, j]) ** 2 / (fitted[:, i, i].real * fitted[:, j, j].real)
+            ax2.plot(f, cf, "--", color=line.get_color())
+    for ax in (ax1, ax2):
+        for fn in natural_hz:
+            ax.axvline(fn, color="grey", lw=0.6, ls=":")
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    ax1.set_ylabel("S_ii (N^2 s/rad, two-sided)")
+    ax2.set_ylabel("coherence |S_ij|^2 / (S_ii S_jj)")
+    ax2.set_ylim(0, 1.05)
+    fig.suptitle(title + ("  (dashed: filters H H*)" if fitted is not None else ""), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_share: np.ndarray) -> Path:
+    """POD eigenvalues lambda_i(omega) of the retained modes, with their band-energy shares."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for i in range(eigenvalues.shape[1]):
+        ax.semilogy(omega / (2 * np.pi), eigenvalues[:, i], label=f"{i + 1}: {100 * energy_share[i]:.1f} %")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("lambda_i (N^2 s/rad)")
+    ax.set_title("POD eigenvalues of S_FF (band-energy share)", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

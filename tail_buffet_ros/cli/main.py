@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..exceptions import ConfigError, DimensionError
+from ..exceptions import ConfigError, DataFileError, DimensionError
 from ..io.config import load_config
-from . import aero_cmd, model_cmd
+from . import aero_cmd, buffet_cmd, model_cmd
 
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
               model_cmd.run_model, None),
     "aero": ("doublet-lattice GAFs, minimum-state fit, aeroelastic state space, flutter "
              "(Eqs. 18-30)", aero_cmd.run_aero, aero_cmd.add_arguments),
+    "buffet": ("buffet cross-PSD, POD and colorizing filters as a white-noise state space "
+               "(Eqs. 31-53)", buffet_cmd.run_buffet, buffet_cmd.add_arguments),
 }
 
 
@@ -56,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.tail = load_config(args.config)
         summary = COMMANDS[args.command][1](args)
-    except (ConfigError, DimensionError) as err:
+    except (ConfigError, DataFileError, DimensionError) as err:
         print(f"tail-buffet: error: {err}", file=sys.stderr)
         return 2
     if args.json:

@@ -248,6 +248,59 @@ class Aero:
 
 
 @dataclass(frozen=True)
+class KeyPoints:
+    """Key points of the buffet loads: centres of an n_chord x n_span (chord fraction, span) grid."""
+
+    n_chord: int = spec(4, lo=1, hi=50)
+    n_span: int = spec(4, lo=1, hi=50)
+
+
+@dataclass(frozen=True)
+class Coherence:
+    """Davenport-type decay constants: coh = exp(-omega / (2 pi V) sqrt((c_x dx)^2 + (c_y dy)^2))."""
+
+    chordwise: float = spec(6.0, lo=0)
+    spanwise: float = spec(6.0, lo=0)
+
+
+@dataclass(frozen=True)
+class SyntheticBuffet:
+    """Synthetic buffet pressure field (see ``tail_buffet_ros.buffet.spectra``)."""
+
+    shape: str = spec("bandpass", choices=("bandpass", "vonkarman"))
+    cp_rms: float = spec(0.1, lo=0, lo_open=True)
+    peak_frequency_parameter: float = spec(0.6, lo=0, lo_open=True)
+    reference_chord: float = spec(1.2, lo=0, lo_open=True, unit="m")
+    bandwidth: float = spec(0.5, lo=0, lo_open=True)
+    coherence: Coherence = spec(Coherence())
+    convection_speed_ratio: float | None = spec(None, lo=0, lo_open=True)
+
+    def peak_frequency_hz(self, airspeed: float) -> float:
+        """f_p = n V / c_ref."""
+        return self.peak_frequency_parameter * airspeed / self.reference_chord
+
+
+@dataclass(frozen=True)
+class Buffet:
+    """Random buffet loads by POD of a cross-PSD matrix (Section IV of [1])."""
+
+    source: str = spec("synthetic", choices=("synthetic", "file"))
+    file: str | None = spec(None)
+    points: KeyPoints = spec(KeyPoints())
+    synthetic: SyntheticBuffet = spec(SyntheticBuffet())
+    band_hz: tuple[float, float] = spec((0.5, 200.0), lo=0, lo_open=True, unit="Hz")
+    n_frequencies: int = spec(400, lo=16, hi=20000)
+    energy_fraction: float = spec(0.99, lo=0, hi=1, lo_open=True)
+    filter_order: int = spec(4, lo=1, hi=20)
+
+    def __post_init__(self) -> None:
+        if self.source == "file" and not self.file:
+            raise ValueError("buffet.source = 'file' needs buffet.file (a .npz or .csv path)")
+        if not self.band_hz[0] < self.band_hz[1]:
+            raise ValueError(f"buffet.band_hz must be increasing; got {list(self.band_hz)}")
+
+
+@dataclass(frozen=True)
 class TailConfig:
     """A whole tail: geometry, materials, mesh, patches, measurement points, modal settings."""
 
@@ -261,6 +314,7 @@ class TailConfig:
     damping: Damping = spec()
     modal: Modal = spec(Modal())
     aero: Aero = spec(Aero())
+    buffet: Buffet = spec(Buffet())
     description: str = spec("")
 
     def __post_init__(self) -> None:
@@ -327,7 +381,12 @@ def load_config(path: str | os.PathLike | None = None) -> TailConfig:
         raw = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as err:
         raise ConfigError(f"config: {path} is not valid YAML: {err}") from err
-    return parse_config(raw)
+    config = parse_config(raw)
+    b = config.buffet
+    if b.file is not None and not Path(b.file).is_absolute():  # relative to the YAML file
+        config = dataclasses.replace(config, buffet=dataclasses.replace(
+            b, file=str((path.parent / b.file).resolve())))
+    return config
 
 
 def default_config_path() -> Path:

@@ -1,0 +1,100 @@
+"""The buffet stage of a tail config: target cross-PSD, POD, fitted filters, modal buffet input.
+
+:func:`build_buffet_model` is what the control and simulation stages call. The filter fit is
+cached by a hash of the sections that define the target spectrum (and the file's bytes when the
+spectrum is measured).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..exceptions import DataFileError
+from ..io import cache
+from ..io.config import TailConfig, section_hash
+from ..io.psd_file import read_cross_spectrum
+from .filters import BuffetFilter, fit_filters, psd_error, realise
+from .pod import PODModes, pod
+from .spectra import CrossSpectrum, synthetic_cross_spectrum
+
+log = logging.getLogger(__name__)
+
+FILTER_SCHEMA = "buffet-filter-1"
+
+
+@dataclass(frozen=True)
+class BuffetModel:
+    """Target S_FF on the band, its POD, the filters and the fit error (two-sided, rad/s)."""
+
+    spectrum: CrossSpectrum
+    modes: PODModes
+    filters: BuffetFilter
+    psd_rel_error: float
+
+    @property
+    def n_states(self) -> int:
+        """Dimension of X_w."""
+        return self.filters.A_w.shape[0]
+
+    def modal_input(self, mode_values: np.ndarray) -> np.ndarray:
+        """Phi^T C_w (n_modes x n_w): modal buffet forces per filter state (Eq. 55's D_a Phi^T C_w
+        without D_a); ``mode_values`` (N, n_modes) are the mode shapes at the key points."""
+        return mode_values.T @ self.filters.C_w
+
+
+def target_spectrum(config: TailConfig) -> CrossSpectrum:
+    """The configured S_FF on the band grid: synthetic model or a measured file."""
+    b = config.buffet
+    if b.source == "synthetic":
+        omega = 2 * np.pi * np.linspace(b.band_hz[0], b.band_hz[1], b.n_frequencies)
+        return synthetic_cross_spectrum(config.geometry, b.synthetic, b.points.n_chord,
+                                        b.points.n_span, config.aero.airspeed,
+                                        config.aero.dynamic_pressure, omega)
+    spectrum = read_cross_spectrum(b.file)
+    for i, (x, y, _) in enumerate(spectrum.points):
+        if not config.geometry.contains(x, y, tol=1e-6):
+            raise DataFileError(f"buffet file {b.file}: key point {i} at x = {x}, y = {y} lies "
+                                f"outside the planform of the config")
+    lo, hi = 2 * np.pi * np.array(b.band_hz)
+    inside = (spectrum.omega >= lo) & (spectrum.omega <= hi)
+    if inside.sum() < 16:
+        raise DataFileError(f"buffet file {b.file}: only {int(inside.sum())} frequencies inside "
+                            f"buffet.band_hz = {list(b.band_hz)}; allowed: at least 16")
+    return CrossSpectrum(omega=spectrum.omega[inside], S=spectrum.S[inside], points=spectrum.points,
+                         areas=spectrum.areas)
+
+
+def buffet_cache_key(config: TailConfig) -> str:
+    """Hash of what defines the filters: buffet section, geometry, flight condition, file bytes."""
+    salt = FILTER_SCHEMA
+    if config.buffet.source == "file":
+        salt += "|" + hashlib.sha256(Path(config.buffet.file).read_bytes()).hexdigest()
+    a = config.aero
+    salt += f"|V={a.airspeed!r}|rho={a.air_density!r}"
+    return section_hash(config, ("geometry", "buffet"), salt)
+
+
+def build_buffet_model(config: TailConfig, use_cache: bool = True) -> BuffetModel:
+    """Target spectrum, POD and (cached) filters of ``config``."""
+    b = config.buffet
+    spectrum = target_spectrum(config)
+    modes = pod(spectrum, b.energy_fraction)
+    key = buffet_cache_key(config)
+    hit = cache.load("buffet", key) if use_cache else None
+    if hit is not None and hit["denominators"].shape[0] == modes.n_modes:
+        filters = realise(hit["denominators"], hit["numerators"])
+    else:
+        filters = fit_filters(modes, b.filter_order)
+        if use_cache:
+            cache.save("buffet", key, {"denominators": filters.denominators,
+                                       "numerators": filters.numerators})
+    error = psd_error(spectrum.S, filters.cross_spectrum(spectrum.omega))
+    log.info("buffet: %d key points, %d POD modes (%.1f %% energy), order-%d filters, PSD error "
+             "%.2f %%", spectrum.n_points, modes.n_modes, 100 * modes.retained_energy,
+             b.filter_order, 100 * error)
+    return BuffetModel(spectrum=spectrum, modes=modes, filters=filters, psd_rel_error=error)

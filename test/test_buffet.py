@@ -1,0 +1,177 @@
+"""Buffet loads: POD, colorizing filters, measured-file format, and sampled statistics."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+
+from tail_buffet_ros.buffet.filters import psd_error
+from tail_buffet_ros.buffet.model import build_buffet_model, target_spectrum
+from tail_buffet_ros.buffet.pod import pod, tracked_eigenpairs
+from tail_buffet_ros.buffet.spectra import CrossSpectrum
+from tail_buffet_ros.exceptions import DataFileError
+from tail_buffet_ros.io.config import load_config
+from tail_buffet_ros.io.psd_file import read_cross_spectrum, write_cross_spectrum
+from tail_buffet_ros.simulation.discretize import noise_covariance, noise_factor, zoh
+
+
+@pytest.fixture(scope="module")
+def config():
+    return load_config()
+
+
+@pytest.fixture(scope="module")
+def model(config):
+    return build_buffet_model(config)
+
+
+def _with_buffet(config, **changes):
+    return dataclasses.replace(config, buffet=dataclasses.replace(config.buffet, **changes))
+
+
+def test_default_filters_match_target_within_5_percent(config, model):
+    assert model.psd_rel_error < 0.05
+    assert np.all(model.filters.poles.real < 0)
+    assert model.modes.retained_energy >= config.buffet.energy_fraction
+
+
+def test_second_spectrum_shape_within_5_percent(config):
+    """A non-rational von Karman-type spectrum (-5/3 decay), fitted with order-6 filters."""
+    syn = dataclasses.replace(config.buffet.synthetic, shape="vonkarman")
+    m = build_buffet_model(_with_buffet(config, synthetic=syn, filter_order=6), use_cache=False)
+    assert m.psd_rel_error < 0.05 and np.all(m.filters.poles.real < 0)
+
+
+def test_target_is_hermitian_nonnegative_and_has_the_configured_rms(config):
+    s = target_spectrum(config)
+    np.testing.assert_allclose(s.S, np.conj(np.swapaxes(s.S, 1, 2)), atol=0)
+    assert np.linalg.eigvalsh(s.S).min() > -1e-12 * np.abs(s.S).max()
+    # Variance of the pressure at a key point, (1/pi) int_0^inf S_p d omega (two-sided), from the
+    # band and the analytic tails of the band-pass shape: the band holds most of it.
+    syn, q = config.buffet.synthetic, config.aero.dynamic_pressure
+    var_band = np.trapezoid(s.S[:, 0, 0].real / s.areas[0] ** 2, s.omega) / np.pi
+    assert 0.8 * (syn.cp_rms * q) ** 2 < var_band <= (syn.cp_rms * q) ** 2
+
+
+def test_pod_captures_a_fully_coherent_field_in_one_mode():
+    omega = np.linspace(1.0, 100.0, 64)
+    v = np.array([1.0, 2.0, -1.0, 0.5j]) / np.sqrt(6.25)
+    S = (1.0 / (1 + (omega / 30) ** 2))[:, None, None] * np.outer(v, v.conj())[None]
+    modes = pod(CrossSpectrum(omega=omega, S=S, points=np.zeros((4, 3))), 0.99)
+    assert modes.n_modes == 1 and modes.retained_energy == pytest.approx(1.0)
+
+
+def test_tracking_follows_modes_through_an_eigenvalue_crossing():
+    omega = np.linspace(1.0, 10.0, 50)
+    v1, v2 = np.array([1.0, 1.0, 0.0]) / np.sqrt(2), np.array([1.0, -1.0, 0.0]) / np.sqrt(2)
+    l1, l2 = 10.0 - omega, omega      # cross at omega = 5
+    S = l1[:, None, None] * np.outer(v1, v1)[None] + l2[:, None, None] * np.outer(v2, v2)[None] \
+        + 1e-3 * np.diag([0, 0, 1.0])[None]
+    lam, vec = tracked_eigenpairs(S)
+    np.testing.assert_allclose(lam[:, 0], l1, atol=1e-9)       # mode 0 stays v1 throughout
+    assert np.all(np.abs(vec[:, :, 0] @ v1) > 1 - 1e-9)
+    overlap = np.abs(np.einsum("kim,kim->km", vec[:-1].conj(), vec[1:]))
+    assert np.all(overlap[:, :2] > 1 - 1e-9)                    # continuous, no sign flips
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_measured_file_round_trip_gives_the_same_filters(config, model, tmp_path, suffix):
+    path = write_cross_spectrum(tmp_path / f"sff{suffix}", model.spectrum)
+    back = read_cross_spectrum(path)
+    np.testing.assert_allclose(back.S, model.spectrum.S, rtol=1e-15)
+    from_file = build_buffet_model(_with_buffet(config, source="file", file=str(path)), use_cache=False)
+    np.testing.assert_allclose(from_file.filters.denominators, model.filters.denominators, rtol=1e-9)
+    np.testing.assert_allclose(from_file.filters.numerators, model.filters.numerators, rtol=1e-8,
+                               atol=1e-12 * np.abs(model.filters.numerators).max())
+
+
+def test_measured_file_errors_name_the_problem(model, tmp_path):
+    s = model.spectrum
+    bad = tmp_path / "bad.npz"
+    S = s.S.copy()
+    S[3, 0, 1] += 0.1 * np.abs(S[3]).max()
+    np.savez(bad, omega=s.omega, S_FF=S, points=s.points)
+    with pytest.raises(DataFileError, match=r"not Hermitian at omega = .* rad/s"):
+        read_cross_spectrum(bad)
+    S = s.S.copy()
+    S[5] = S[5] - 2 * np.linalg.eigvalsh(S[5]).max() * np.eye(s.n_points)
+    np.savez(bad, omega=s.omega, S_FF=S, points=s.points)
+    with pytest.raises(DataFileError, match="not non-negative definite"):
+        read_cross_spectrum(bad)
+    np.savez(bad, omega=s.omega[::-1], S_FF=s.S, points=s.points)
+    with pytest.raises(DataFileError, match="strictly increasing"):
+        read_cross_spectrum(bad)
+    np.savez(bad, omega=s.omega, S_FF=s.S[:, :3, :3], points=s.points)
+    with pytest.raises(DataFileError, match=r"S_FF must be \(n_omega, N, N\)"):
+        read_cross_spectrum(bad)
+    np.savez(bad, omega=s.omega, points=s.points)
+    with pytest.raises(DataFileError, match=r"missing arrays \['S_FF'\]"):
+        read_cross_spectrum(bad)
+    csv = tmp_path / "bad.csv"
+    csv.write_text("point,0,0.1,0.1\npsd,1.0,0,0,1.0\n")
+    with pytest.raises(DataFileError, match="line 2"):
+        read_cross_spectrum(csv)
+    with pytest.raises(DataFileError, match="does not exist"):
+        read_cross_spectrum(tmp_path / "none.npz")
+
+
+def test_file_points_must_lie_on_the_planform(config, model, tmp_path):
+    s = model.spectrum
+    pts = s.points.copy()
+    pts[0, 0] = -1.0
+    path = tmp_path / "off.npz"
+    np.savez(path, omega=s.omega, S_FF=s.S, points=pts)
+    with pytest.raises(DataFileError, match="key point 0 .* outside the planform"):
+        target_spectrum(_with_buffet(config, source="file", file=str(path)))
+
+
+def test_van_loan_covariance_reproduces_the_continuous_lyapunov_solution():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(4, 4)) - 4 * np.eye(4)
+    B = rng.normal(size=(4, 2))
+    Phi, Qd = noise_covariance(A, B, 0.01)
+    P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    np.testing.assert_allclose(scipy.linalg.solve_discrete_lyapunov(Phi, Qd), P, rtol=1e-9)
+    L = noise_factor(Qd)
+    np.testing.assert_allclose(L @ L.T, Qd, atol=1e-15)
+    Phi2, Gamma = zoh(np.array([[-2.0]]), np.array([[3.0]]), 0.1)
+    assert Phi2[0, 0] == pytest.approx(np.exp(-0.2)) and Gamma[0, 0] == pytest.approx(1.5 * (1 - np.exp(-0.2)))
+
+
+@pytest.mark.slow
+def test_sampled_loads_reproduce_target_psds_and_coherence(model):
+    """Seeded white noise through the exact discretisation, 600 s at 2 kHz, Welch estimates."""
+    f = model.filters
+    fs, T = 2000.0, 600.0
+    Phi, Qd = noise_covariance(f.A_w, f.B_w, 1 / fs)
+    L = noise_factor(Qd)
+    rng = np.random.default_rng(42)
+    n = int(T * fs)
+    x = np.zeros(f.A_w.shape[0])
+    xi = rng.standard_normal((n, L.shape[1])) @ L.T
+    pts = [0, 5, 10, 15]
+    y = np.empty((n, len(pts)))
+    C = f.C_w[pts]
+    for k in range(n):
+        x = Phi @ x + xi[k]
+        y[k] = C @ x
+    freq, G = scipy.signal.welch(y, fs=fs, nperseg=2048, axis=0)      # one-sided, per Hz
+    S_est = G / 2                                                       # two-sided, per rad/s
+    s = model.spectrum
+    f_t = s.omega / (2 * np.pi)
+    for col, i in enumerate(pts):
+        target = np.interp(freq, f_t, s.S[:, i, i].real)
+        for lo, hi in ((5, 15), (15, 35), (35, 60), (60, 100)):
+            band = (freq >= lo) & (freq < hi)
+            assert S_est[band, col].mean() == pytest.approx(target[band].mean(), rel=0.10), (i, lo)
+    f_peak = model.spectrum.omega[np.argmax(s.S[:, 0, 0].real)] / (2 * np.pi)
+    _, coh = scipy.signal.coherence(y[:, 0], y[:, 1], fs=fs, nperseg=2048)
+    at = np.argmin(np.abs(freq - f_peak))
+    k = np.argmin(np.abs(f_t - f_peak))
+    target_coh = np.abs(s.S[k, 0, 5]) ** 2 / (s.S[k, 0, 0].real * s.S[k, 5, 5].real)
+    assert coh[at] == pytest.approx(target_coh, abs=0.1)
+    assert psd_error(s.S, f.cross_spectrum(s.omega)) == pytest.approx(model.psd_rel_error)

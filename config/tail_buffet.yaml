@@ -130,3 +130,19 @@ buffet:
   n_frequencies: 400
   energy_fraction: 0.99      # POD modes kept: the smallest set with 99 % of the band energy
   filter_order: 4            # degree of each filter's denominator a_i(s)
+
+# Controllers (Section V of [1]): designed on the plant of Eqs. (54)-(58) with Q = C_A^T C_A and
+# R = rho I; rho is tuned for the largest rms reduction at A with 3 sigma of every patch voltage
+# within the limit (see tail_buffet_ros/control_design/tuning.py).
+control:
+  controller: lqg            # suboptimal (the paper's), sof, lqg, lqr (full state), off
+  voltage_limit: 600.0       # +-600 V, as in [1]
+  sensor_noise: 1.0e-8       # velocity-sensor noise intensity of the Kalman filter, (m/s)^2 s
+  rho_grid: {min: 1.0e-13, max: 1.0e-6, n: 22}
+
+simulation:
+  rate_hz: 1000.0            # controller and plant sample rate
+  duration_s: 20.0
+  settle_s: 2.0              # start-up transient left out of the statistics
+  seed: 1
+  delay_samples: 1           # one-sample computation delay, as in the ROS loop

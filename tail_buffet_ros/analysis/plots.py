@@ -205,3 +205,88 @@ def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_shar
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_tradeoff(path: Path, curves: dict[str, Sequence], chosen: dict[str, tuple[float, float]],
+                  voltage_limit: float) -> Path:
+    """rms reduction at A against the largest 3-sigma patch voltage, per controller."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for name, pts in curves.items():
+        ok = [(3 * p.max_rms_V, 100 * p.reduction) for p in pts if p.stable and np.isfinite(p.reduction)]
+        if ok:
+            v, r = zip(*sorted(ok))
+            line, = ax.plot(v, r, ".-", label=name)
+            if name in chosen:
+                ax.plot(chosen[name][1], chosen[name][0], "o", color=line.get_color(), ms=8, mfc="none")
+    ax.axvline(voltage_limit, color="k", ls="--", lw=0.8, label=f"limit {voltage_limit:.0f} V")
+    ax.set_xscale("log")
+    ax.set_xlabel("largest 3-sigma patch voltage (V)")
+    ax.set_ylabel("rms reduction of z_A (%)")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_displacement(path: Path, t: np.ndarray, open_loop: np.ndarray, closed_loop: np.ndarray) -> Path:
+    """Displacement at A, control off and on (Fig. 8 of [1])."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.plot(t, 1e3 * open_loop, lw=0.6, label="control off")
+    ax.plot(t, 1e3 * closed_loop, lw=0.6, label="control on")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("z_A (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_voltages(path: Path, t: np.ndarray, V: np.ndarray) -> Path:
+    """Voltages of actuators 1-3, 4-6, 7-9 (Figs. 9-11 of [1])."""
+    plt = _pyplot()
+    groups = [range(i, min(i + 3, V.shape[1])) for i in range(0, V.shape[1], 3)]
+    fig, axes = plt.subplots(len(groups), 1, figsize=(9, 2.6 * len(groups)), sharex=True, squeeze=False)
+    for ax, g in zip(axes[:, 0], groups):
+        for j in g:
+            ax.plot(t, V[:, j], lw=0.5, label=f"actuator {j + 1}")
+        ax.set_ylabel("V (V)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, dt: float,
+                         f_exact: np.ndarray, exact: dict[str, np.ndarray],
+                         natural_hz: Sequence[float]) -> Path:
+    """PSD of z_A open and closed loop: Welch of the simulation and the exact sampled-loop PSD."""
+    import scipy.signal
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for label, z in (("open", z_open), ("closed", z_closed)):
+        f, G = scipy.signal.welch(z, fs=1 / dt, nperseg=min(len(z), 4096))
+        line, = ax.semilogy(f, G / 2, lw=0.8, label=f"{label} loop (simulated)")
+        ax.semilogy(f_exact, exact[label], "--", color=line.get_color(), lw=1.0,
+                    label=f"{label} loop (exact)")
+    for fn in natural_hz:
+        ax.axvline(fn, color="grey", lw=0.6, ls=":")
+    ax.set_xlim(0, f_exact.max())
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("S_zz (m^2 s/rad, two-sided)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

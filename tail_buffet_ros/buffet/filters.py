@@ -67,6 +67,23 @@ class BuffetFilter:
         """Eigenvalues of A_w."""
         return np.linalg.eigvals(self.A_w)
 
+    def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The same filters in diagonally scaled companion coordinates, for numerical work.
+
+        The companion form of Eqs. (45)-(47) has entries from 1 to w^n (about 1e12 here), which
+        ruins Riccati and Lyapunov solutions of the plant. Scaling the states of each block by
+        x_j / w_i^j (w_i = |a_i(0)|^(1/n), the geometric mean of its pole magnitudes) is a
+        similarity transform: same transfer function, entries of order w_i. A common factor per
+        block then balances the sizes of its input and output matrices.
+        """
+        n = self.denominators.shape[1] - 1
+        d = np.concatenate([np.abs(a[-1]) ** (-np.arange(n) / n) for a in self.denominators])
+        B, C = d[:, None] * self.B_w, self.C_w / d[None, :]
+        blocks = np.arange(len(d)) // n
+        g = np.array([np.sqrt(np.abs(C[:, blocks == i]).max() / np.abs(B[blocks == i]).max())
+                      for i in range(len(self.denominators))])[blocks]
+        return d[:, None] * self.A_w / d[None, :], g[:, None] * B, C / g[None, :]
+
 
 def _sections(theta: np.ndarray, degree: int) -> np.ndarray:
     """Monic polynomial of ``degree`` from positive coefficients exp(theta) of its factors.

@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence
 
 from ..exceptions import ConfigError, DataFileError, DimensionError
 from ..io.config import load_config
-from . import aero_cmd, buffet_cmd, model_cmd
+from . import aero_cmd, buffet_cmd, control_cmd, model_cmd
 
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
@@ -27,6 +27,10 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
              "(Eqs. 18-30)", aero_cmd.run_aero, aero_cmd.add_arguments),
     "buffet": ("buffet cross-PSD, POD and colorizing filters as a white-noise state space "
                "(Eqs. 31-53)", buffet_cmd.run_buffet, buffet_cmd.add_arguments),
+    "design": ("tune a controller to the voltage limit; eigenvalues, delay margin, export "
+               "(Eqs. 54-63)", control_cmd.run_design, control_cmd.add_design_arguments),
+    "simulate": ("open- and closed-loop simulation with the same buffet noise (Figs. 8-11)",
+                 control_cmd.run_simulate, control_cmd.add_simulate_arguments),
 }
 
 
@@ -58,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.tail = load_config(args.config)
         summary = COMMANDS[args.command][1](args)
-    except (ConfigError, DataFileError, DimensionError) as err:
+    except (ConfigError, DataFileError, DimensionError, ValueError) as err:
         print(f"tail-buffet: error: {err}", file=sys.stderr)
         return 2
     if args.json:

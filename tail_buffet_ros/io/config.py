@@ -301,6 +301,49 @@ class Buffet:
 
 
 @dataclass(frozen=True)
+class WeightGrid:
+    """Log grid of the control weight rho (R = rho I) swept by the tuning."""
+
+    min: float = spec(1e-13, lo=0, lo_open=True)
+    max: float = spec(1e-6, lo=0, lo_open=True)
+    n: int = spec(22, lo=2, hi=500)
+
+    def __post_init__(self) -> None:
+        if not self.min < self.max:
+            raise ValueError(f"control.rho_grid.min ({self.min}) must be < max ({self.max})")
+
+    def values(self):
+        """The grid (ascending)."""
+        import numpy as np
+
+        return np.geomspace(self.min, self.max, self.n)
+
+
+CONTROLLER_NAMES = ("suboptimal", "sof", "lqg", "lqr", "off")
+
+
+@dataclass(frozen=True)
+class Control:
+    """Controller selection, voltage limit and weight tuning (Section V of [1])."""
+
+    controller: str = spec("lqg", choices=CONTROLLER_NAMES)
+    voltage_limit: float = spec(600.0, lo=0, lo_open=True, unit="V")
+    sensor_noise: float = spec(1e-8, lo=0, lo_open=True, unit="(m/s)^2 s")
+    rho_grid: WeightGrid = spec(WeightGrid())
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Discrete-time closed-loop simulation."""
+
+    rate_hz: float = spec(1000.0, lo=10, hi=1e5, unit="Hz")
+    duration_s: float = spec(20.0, lo=0, lo_open=True, unit="s")
+    settle_s: float = spec(2.0, lo=0, unit="s")
+    seed: int = spec(1, lo=0)
+    delay_samples: int = spec(1, lo=0, hi=1)
+
+
+@dataclass(frozen=True)
 class TailConfig:
     """A whole tail: geometry, materials, mesh, patches, measurement points, modal settings."""
 
@@ -315,6 +358,8 @@ class TailConfig:
     modal: Modal = spec(Modal())
     aero: Aero = spec(Aero())
     buffet: Buffet = spec(Buffet())
+    control: Control = spec(Control())
+    simulation: Simulation = spec(Simulation())
     description: str = spec("")
 
     def __post_init__(self) -> None:

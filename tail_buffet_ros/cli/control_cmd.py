@@ -1,0 +1,171 @@
+"""``tail-buffet design`` and ``tail-buffet simulate``: controllers and closed-loop simulation."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control_design.performance import close_loop
+from ..control_design.pipeline import ControlProblem, control_problem, loop_margins, tuned_controller
+from ..control_design.synthesis import CONTROLLERS, Controller
+from ..control_design.tuning import Tuned
+from ..io.config import TailConfig
+from ..simulation.integrate import (discrete_loop, discretize_controller, discretize_plant,
+                                    displacement_psd, loop_statistics, simulate, white_noise)
+
+log = logging.getLogger(__name__)
+
+
+def _with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
+    if name is None:
+        return cfg
+    return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, controller=name))
+
+
+def add_design_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``design``."""
+    parser.add_argument("--controller", choices=CONTROLLERS, default=None,
+                        help="controller (default: control.controller of the config)")
+    parser.add_argument("--export", type=Path, default=None, metavar="FILE.npz|FILE.mat",
+                        help="write the plant (A, B_u, B_w, C_y, C_A) and the controller")
+
+
+def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``simulate``."""
+    parser.add_argument("--controller", choices=CONTROLLERS, default=None,
+                        help="controller (default: control.controller of the config)")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="simulated seconds (default: simulation.duration_s)")
+    parser.add_argument("--seed", type=int, default=None, help="noise seed (default: simulation.seed)")
+
+
+def controller_arrays(ctrl: Controller) -> dict[str, np.ndarray]:
+    """K for static controllers (V = -K y), else Ac, Bc, Cc, Dc."""
+    if ctrl.is_static:
+        return {"K": ctrl.K}
+    return {"Ac": ctrl.Ac, "Bc": ctrl.Bc, "Cc": ctrl.Cc, "Dc": ctrl.Dc}
+
+
+def export_design(path: Path, problem: ControlProblem, tuned: Tuned) -> Path:
+    """Plant and controller as ``.npz`` or MATLAB ``.mat``."""
+    p = problem.plant
+    arrays = {"A": p.A, "B_u": p.B_u, "B_w": p.B_w, "C_y": p.C_y, "C_A": p.C_A,
+              **controller_arrays(tuned.controller),
+              "rho": np.atleast_1d(tuned.controller.rho or 0.0),
+              "controller": np.array(tuned.controller.name),
+              "full_state": np.array(tuned.controller.full_state)}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".mat":
+        import scipy.io
+
+        scipy.io.savemat(path, arrays)
+    else:
+        np.savez(path, **arrays)
+    return path
+
+
+def design_summary(problem: ControlProblem, tuned: Tuned, limit: float) -> dict[str, Any]:
+    """Reduction, voltages, stability and delay margin of one tuned design."""
+    lam = close_loop(problem.plant, tuned.controller).eigenvalues
+    return {"controller": tuned.controller.name,
+            "rho": tuned.controller.rho,
+            "lyapunov_rms_open": problem.rms_open,
+            "lyapunov_rms_closed": tuned.stats.rms_A,
+            "reduction_pct": 100 * tuned.reduction,
+            "max_3sigma_voltage": 3 * tuned.stats.max_rms_V,
+            "voltage_limit": limit,
+            "meets_voltage_limit": bool(3 * tuned.stats.max_rms_V <= limit * (1 + 1e-9)),
+            **loop_margins(problem, tuned),
+            "n_closed_loop_eigenvalues": int(lam.size)}
+
+
+def run_design(args: argparse.Namespace) -> dict[str, Any]:
+    """Tune the controller, report it, export it."""
+    cfg = _with_controller(args.tail, args.controller)
+    problem = control_problem(cfg, use_cache=not args.no_cache)
+    tuned = tuned_controller(cfg, problem)
+    summary = design_summary(problem, tuned, cfg.control.voltage_limit)
+    if args.export is not None:
+        summary["export"] = str(export_design(args.export, problem, tuned))
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        summary["artifacts"] = [str(tradeoff_plot(args.out, cfg, problem))]
+    return summary
+
+
+def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
+    """Trade-off curves of every controller (reduction against 3-sigma voltage)."""
+    from ..analysis.plots import plot_tradeoff
+
+    curves = {name: tuned_controller(cfg, problem, name) for name in CONTROLLERS if name != "off"}
+    return plot_tradeoff(out / "tradeoff.png", {n: t.curve for n, t in curves.items()},
+                         {n: (100 * t.reduction, 3 * t.stats.max_rms_V) for n, t in curves.items()},
+                         cfg.control.voltage_limit)
+
+
+def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
+    """Open- and closed-loop simulation with the same noise; statistics and plots."""
+    cfg = _with_controller(args.tail, args.controller)
+    s = cfg.simulation
+    duration = args.duration if args.duration is not None else s.duration_s
+    seed = args.seed if args.seed is not None else s.seed
+    if not duration > s.settle_s:
+        raise ValueError(f"--duration {duration} must exceed simulation.settle_s = {s.settle_s}")
+    problem = control_problem(cfg, use_cache=not args.no_cache)
+    tuned = tuned_controller(cfg, problem)
+    off = tuned_controller(cfg, problem, "off")
+    dt = 1.0 / s.rate_hz
+    n_steps = int(round(duration * s.rate_hz))
+    settle = int(round(s.settle_s * s.rate_hz))
+    limit = cfg.control.voltage_limit
+    results, loops = {}, {}
+    for label, t in (("open", off), ("closed", tuned)):
+        dplant = discretize_plant(problem.plant, t.controller, dt)
+        dctrl = discretize_controller(t.controller, dt)
+        xi = white_noise(seed, n_steps, dplant.L.shape[1])      # the same sequence for both
+        results[label] = simulate(dplant, dctrl, xi, limit, s.delay_samples)
+        loops[label] = discrete_loop(dplant, dctrl, s.delay_samples)
+    rms = {k: float(np.sqrt(np.mean(r.z_A[settle:] ** 2))) for k, r in results.items()}
+    lyap = {k: loop_statistics(loop) for k, loop in loops.items()}
+    f1 = problem.plant.freq_hz[0]
+    band = np.linspace(0.7 * f1, 1.3 * f1, 121)
+    peak = {k: float(displacement_psd(loop, band, dt).max()) for k, loop in loops.items()}
+    closed = results["closed"]
+    summary: dict[str, Any] = {
+        "controller": tuned.controller.name,
+        "duration_s": duration, "seed": seed, "rate_hz": s.rate_hz,
+        "delay_samples": s.delay_samples,
+        "rms_open": rms["open"], "rms_closed": rms["closed"],
+        "reduction_pct": 100 * (1 - rms["closed"] / rms["open"]),
+        "lyapunov_rms_open": lyap["open"][1], "lyapunov_rms_closed": lyap["closed"][1],
+        "lyapunov_reduction_pct": 100 * (1 - lyap["closed"][1] / lyap["open"][1]),
+        "first_mode_psd_peak_reduction_pct": 100 * (1 - peak["closed"] / peak["open"]),
+        "max_abs_voltage": float(np.max(np.abs(closed.V))),
+        "rms_voltage": [float(v) for v in np.sqrt(np.mean(closed.V[settle:] ** 2, axis=0))],
+        "saturated_fraction": closed.saturated_samples / n_steps,
+        "sampled_loop_stable": lyap["closed"][0],
+        **loop_margins(problem, tuned),
+    }
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        summary["artifacts"] = [str(p) for p in _simulation_plots(args.out, problem, results, loops,
+                                                                   dt, settle)]
+    return summary
+
+
+def _simulation_plots(out: Path, problem, results, loops, dt, settle) -> list[Path]:
+    from ..analysis.plots import plot_displacement, plot_psd_open_closed, plot_voltages
+
+    f = np.linspace(0.5, min(0.45 / dt, 200.0), 800)
+    exact = {k: displacement_psd(loop, f, dt) for k, loop in loops.items()}
+    return [plot_displacement(out / "displacement_A.png", results["open"].t, results["open"].z_A,
+                              results["closed"].z_A),
+            plot_voltages(out / "voltages.png", results["closed"].t, results["closed"].V),
+            plot_psd_open_closed(out / "psd_A.png", results["open"].z_A[settle:],
+                                 results["closed"].z_A[settle:], dt, f, exact,
+                                 problem.plant.freq_hz)]

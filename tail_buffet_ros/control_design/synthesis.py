@@ -1,0 +1,184 @@
+"""Controllers from one plant: the paper's suboptimal output feedback and better designs.
+
+All designs minimise (or approximate the minimiser of) the LQ cost
+J = E[x^T Q x + V^T R V] under the plant's unit white-noise buffet input, with Q = C_A^T C_A
+(the displacement at point A) and R = rho I:
+
+- ``suboptimal`` (Eqs. 59-63): full-state LQR gain F* = R^-1 B_u^T P of the Riccati equation (62)
+  (Eq. 61 as printed, R^-1 B^-1 P, is a typo: B_u is not square) projected onto the velocity
+  outputs, K_con = F* C^T (C C^T)^-1 (Eq. 60). The projection does not guarantee stability.
+- ``sof``: the optimal static output feedback on the same sensors by the Levine-Athans
+  conditions (W. S. Levine and M. Athans, IEEE TAC 15, 1970), iterated from a stabilising gain
+  (the suboptimal one where it stabilises) with a step that never increases J, so it is never
+  worse than ``suboptimal``. Written by hand: python-control has no static output-feedback design.
+- ``lqg``: steady Kalman filter on the sensors (process noise: the buffet input; sensor noise
+  intensity from the config) with the LQR gain: a dynamic controller.
+- ``lqr``: full-state feedback, the bound that no output feedback can beat.
+- ``off``: no control.
+
+Every controller is the LTI map from its measurement to the voltages,
+x_c' = A_c x_c + B_c y, V = C_c x_c + D_c y (static gains: V = -K y, so D_c = -K).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg
+
+from .plant import Plant
+
+CONTROLLERS = ("suboptimal", "sof", "lqg", "lqr", "off")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """An LTI controller from a measurement (sensor velocities, or the full state) to V."""
+
+    name: str
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    full_state: bool = False
+    rho: float | None = None
+
+    @property
+    def is_static(self) -> bool:
+        """True for a pure gain."""
+        return self.Ac.shape[0] == 0
+
+    @property
+    def K(self) -> np.ndarray:
+        """The static gain of V = -K y (static controllers only)."""
+        if not self.is_static:
+            raise ValueError(f"controller {self.name!r} is dynamic; it has no static gain")
+        return -self.Dc
+
+
+def static_controller(name: str, K: np.ndarray, full_state: bool = False,
+                      rho: float | None = None) -> Controller:
+    """V = -K y as a :class:`Controller`."""
+    m, p = K.shape
+    return Controller(name=name, Ac=np.zeros((0, 0)), Bc=np.zeros((0, p)), Cc=np.zeros((m, 0)),
+                      Dc=-K, full_state=full_state, rho=rho)
+
+
+def measurement(plant: Plant, controller: Controller) -> np.ndarray:
+    """The rows the controller measures: the sensors, or the identity for full state."""
+    return np.eye(plant.n_states) if controller.full_state else plant.C_y
+
+
+def weights(plant: Plant, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Q = C_A^T C_A and R = rho I."""
+    return plant.C_A.T @ plant.C_A, rho * np.eye(plant.B_u.shape[1])
+
+
+def lqr_gain(plant: Plant, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Full-state LQR gain F* = R^-1 B_u^T P and the Riccati solution P (Eqs. 61-62)."""
+    Q, R = weights(plant, rho)
+    K, P, _ = control.lqr(plant.A, plant.B_u, Q, R)
+    return np.asarray(K), np.asarray(P)
+
+
+def suboptimal_gain(plant: Plant, rho: float) -> np.ndarray:
+    """K_con of Eq. (60): the LQR gain projected onto the velocity outputs."""
+    F, _ = lqr_gain(plant, rho)
+    C = plant.C_y
+    return F @ C.T @ np.linalg.inv(C @ C.T)
+
+
+def _lyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Solution X of A X + X A^T + Q = 0."""
+    X = scipy.linalg.solve_continuous_lyapunov(A, -Q)
+    return 0.5 * (X + X.T)
+
+
+def is_stable(A: np.ndarray) -> bool:
+    """All eigenvalues in the open left half plane."""
+    return bool(np.all(np.linalg.eigvals(A).real < 0))
+
+
+def lq_cost(plant: Plant, K: np.ndarray, rho: float, C: np.ndarray | None = None) -> float:
+    """J = trace(P B_w B_w^T) of V = -K C x (inf if unstable)."""
+    C = plant.C_y if C is None else C
+    Q, R = weights(plant, rho)
+    Acl = plant.A - plant.B_u @ K @ C
+    if not is_stable(Acl):
+        return np.inf
+    X = _lyap(Acl, plant.B_w @ plant.B_w.T)
+    return float(np.trace(Q @ X) + np.trace(R @ K @ C @ X @ C.T @ K.T))
+
+
+def sof_gain(plant: Plant, rho: float, K0: np.ndarray, max_iter: int = 200,
+             tol: float = 1e-7) -> np.ndarray:
+    """Levine-Athans optimal static output feedback from the stabilising gain ``K0``.
+
+    Necessary conditions with X0 = B_w B_w^T (the buffet excitation):
+      A_c^T P + P A_c + Q + C^T K^T R K C = 0,  A_c L + L A_c^T + X0 = 0,
+      K = R^-1 B^T P L C^T (C L C^T)^-1,         A_c = A - B K C.
+    Each step moves towards the K of the third condition by the largest fraction (halving from 1)
+    that keeps A_c stable and lowers J.
+    """
+    A, B, C = plant.A, plant.B_u, plant.C_y
+    Q, R = weights(plant, rho)
+    X0 = plant.B_w @ plant.B_w.T
+    K = K0.copy()
+    J = lq_cost(plant, K, rho)
+    if not np.isfinite(J):
+        raise ValueError("sof: the starting gain does not stabilise the plant")
+    Rinv = np.linalg.inv(R)
+    for _ in range(max_iter):
+        Ac = A - B @ K @ C
+        P = _lyap(Ac.T, Q + C.T @ K.T @ R @ K @ C)
+        L = _lyap(Ac, X0)
+        target = Rinv @ B.T @ P @ L @ C.T @ np.linalg.inv(C @ L @ C.T)
+        step, improved = 1.0, False
+        while step > 1e-4:
+            trial = K + step * (target - K)
+            J_trial = lq_cost(plant, trial, rho)
+            if J_trial < J:
+                improved = True
+                break
+            step *= 0.5
+        if not improved:
+            break
+        converged = (J - J_trial) < tol * J
+        K, J = trial, J_trial
+        if converged:
+            break
+    return K
+
+
+def lqg_controller(plant: Plant, rho: float, sensor_noise: float) -> Controller:
+    """Kalman filter on the sensors plus the LQR gain, as x_c' = A_c x_c + B_c y, V = C_c x_c."""
+    F, _ = lqr_gain(plant, rho)
+    n_y = plant.C_y.shape[0]
+    L, _, _ = control.lqe(plant.A, plant.B_w, plant.C_y, np.eye(plant.B_w.shape[1]),
+                          sensor_noise * np.eye(n_y))
+    L = np.asarray(L)
+    Ac = plant.A - plant.B_u @ F - L @ plant.C_y
+    return Controller(name="lqg", Ac=Ac, Bc=L, Cc=-F, Dc=np.zeros((F.shape[0], n_y)), rho=rho)
+
+
+def design(plant: Plant, name: str, rho: float, sensor_noise: float = 1e-8,
+           sof_start: np.ndarray | None = None) -> Controller:
+    """One controller of :data:`CONTROLLERS` at weight ``rho``."""
+    if name == "off":
+        return static_controller("off", np.zeros((plant.B_u.shape[1], plant.C_y.shape[0])))
+    if name == "lqr":
+        return static_controller("lqr", lqr_gain(plant, rho)[0], full_state=True, rho=rho)
+    if name == "suboptimal":
+        return static_controller("suboptimal", suboptimal_gain(plant, rho), rho=rho)
+    if name == "sof":
+        start = sof_start
+        if start is None:
+            start = suboptimal_gain(plant, rho)
+            if not np.isfinite(lq_cost(plant, start, rho)):
+                start = np.zeros_like(start)  # the open loop is stable: zero gain stabilises
+        return static_controller("sof", sof_gain(plant, rho, start), rho=rho)
+    if name == "lqg":
+        return lqg_controller(plant, rho, sensor_noise)
+    raise ValueError(f"controller {name!r}; allowed: {', '.join(CONTROLLERS)}")

@@ -114,3 +114,41 @@ def test_bad_buffet_file_exits_2(tmp_path, default_raw, capsys):
     assert main(["buffet", "--config", str(path), "--json"]) == 2
     err = capsys.readouterr().err
     assert "buffet file" in err and "missing.npz does not exist" in err
+
+
+@pytest.fixture()
+def coarse_control_config(tmp_path, default_raw):
+    raw = raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})
+    raw["aero"] = dict(raw["aero"], panels={"n_chord": 8, "n_span": 6},
+                       reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"})
+    raw["control"] = dict(raw["control"], rho_grid={"min": 1e-13, "max": 1e-6, "n": 12})
+    path = tmp_path / "coarse_control.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".mat"])
+def test_design_export(coarse_control_config, tmp_path, capsys, suffix):
+    import scipy.io
+
+    for name, keys in (("sof", {"K"}), ("lqg", {"Ac", "Bc", "Cc", "Dc"})):
+        path = tmp_path / f"{name}{suffix}"
+        assert main(["design", "--config", str(coarse_control_config), "--controller", name,
+                     "--json", "--export", str(path)]) == 0
+        s = json.loads(capsys.readouterr().out)
+        assert s["controller"] == name and s["closed_loop_stable"] and s["meets_voltage_limit"]
+        assert s["delay_margin_s"] > 0 and 0 < s["reduction_pct"] < 100
+        data = dict(np.load(path)) if suffix == ".npz" else scipy.io.loadmat(path)
+        assert keys | {"A", "B_u", "B_w", "C_y", "C_A"} <= set(data)
+        assert data["C_y"].shape[0] == 4 and data["B_u"].shape[1] == 9
+
+
+def test_simulate_json(coarse_control_config, capsys):
+    assert main(["simulate", "--config", str(coarse_control_config), "--controller", "sof",
+                 "--duration", "4", "--seed", "3", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("rms_open", "rms_closed", "reduction_pct", "max_abs_voltage", "closed_loop_stable",
+                "lyapunov_rms_open", "lyapunov_rms_closed", "delay_margin_s"):
+        assert key in s
+    assert s["rms_closed"] < s["rms_open"] and s["max_abs_voltage"] <= 600.0
+    assert main(["simulate", "--config", str(coarse_control_config), "--duration", "1"]) == 2

@@ -1,0 +1,118 @@
+"""Controllers: Riccati and Levine-Athans conditions, cost ordering, delay margin, simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from tail_buffet_ros.control_design.performance import (close_loop, delay_margin, statistics)
+from tail_buffet_ros.control_design.pipeline import control_problem
+from tail_buffet_ros.control_design.plant import Plant
+from tail_buffet_ros.control_design.synthesis import (design, lq_cost, lqr_gain, static_controller,
+                                                      suboptimal_gain, weights)
+from tail_buffet_ros.control_design.tuning import tune
+from tail_buffet_ros.simulation.integrate import (discrete_loop, discretize_controller,
+                                                  discretize_plant, loop_statistics, simulate,
+                                                  white_noise)
+
+from conftest import coarse_aero_config
+
+RHO = 3e-11
+
+
+@pytest.fixture(scope="module")
+def problem(default_raw):
+    return control_problem(coarse_aero_config(default_raw))
+
+
+def test_riccati_residual_and_eq60_projection(problem):
+    p = problem.plant
+    F, P = lqr_gain(p, RHO)
+    Q, R = weights(p, RHO)
+    residual = p.A.T @ P + P @ p.A - P @ p.B_u @ np.linalg.solve(R, p.B_u.T @ P) + Q
+    assert np.abs(residual).max() < 1e-8 * np.abs(Q).max()
+    np.testing.assert_allclose(F, np.linalg.solve(R, p.B_u.T @ P), rtol=1e-8, atol=1e-12)  # Eq. 61
+    K = suboptimal_gain(p, RHO)
+    C = p.C_y
+    np.testing.assert_allclose(K @ C @ C.T, F @ C.T, rtol=1e-9)                             # Eq. 60
+
+
+def test_levine_athans_stationary_and_cost_ordering(problem):
+    p = problem.plant
+    sub, sof = design(p, "suboptimal", RHO), design(p, "sof", RHO)
+    J_sub, J_sof = lq_cost(p, sub.K, RHO), lq_cost(p, sof.K, RHO)
+    J_lqr = lq_cost(p, lqr_gain(p, RHO)[0], RHO, C=np.eye(p.n_states))
+    assert J_lqr <= J_sof <= J_sub
+    # Gradient dJ/dK = 2 (R K C L C^T - B^T P L C^T) vanishes at the optimum.
+    Q, R = weights(p, RHO)
+    C = p.C_y
+    Ac = p.A - p.B_u @ sof.K @ C
+    P = scipy.linalg.solve_continuous_lyapunov(Ac.T, -(Q + C.T @ sof.K.T @ R @ sof.K @ C))
+    L = scipy.linalg.solve_continuous_lyapunov(Ac, -p.B_w @ p.B_w.T)
+    grad = 2 * (R @ sof.K @ C @ L @ C.T - p.B_u.T @ P @ L @ C.T)
+    scale = 2 * np.abs(R @ sof.K @ C @ L @ C.T).max()
+    assert np.abs(grad).max() < 1e-3 * scale
+
+
+def test_lqg_between_open_loop_and_lqr(problem):
+    p = problem.plant
+    rms = {name: statistics(close_loop(p, design(p, name, RHO))).rms_A for name in ("off", "lqg", "lqr")}
+    assert rms["lqr"] < rms["lqg"] < rms["off"]
+    assert rms["off"] == pytest.approx(problem.rms_open)
+
+
+def test_tuning_meets_the_voltage_limit(problem):
+    p = problem.plant
+    tuned = tune(p, "lqr", 600.0, np.geomspace(1e-13, 1e-6, 15), 1e-8, problem.rms_open)
+    assert tuned.feasible and 3 * tuned.stats.max_rms_V <= 600.0 * (1 + 1e-9)
+    assert 3 * tuned.stats.max_rms_V > 0.97 * 600.0        # pushed to the limit by the bisection
+    heavier = [pt for pt in tuned.curve if pt.stable and 3 * pt.max_rms_V > 600.0]
+    assert heavier and all(pt.reduction > tuned.reduction for pt in heavier)
+
+
+def _first_order_plant(a: float) -> Plant:
+    """x' = -a x + u + w, y = x: G(s) = 1 / (s + a)."""
+    one = np.ones((1, 1))
+    return Plant(A=-a * one, B_u=one, B_w=one, C_y=one, C_A=one, C_acc=one, D_acc=0 * one,
+                 n_modes=1, n_aero_states=1, n_buffet_states=0, freq_hz=np.array([1.0]))
+
+
+def test_delay_margin_of_a_first_order_loop_is_analytic():
+    a, k = 2.0, 10.0
+    plant = _first_order_plant(a)
+    w_c = np.sqrt(k ** 2 - a ** 2)
+    expected = (np.pi - np.arctan(w_c / a)) / w_c
+    tau = delay_margin(plant, static_controller("k", np.array([[k]])),
+                       omega=np.linspace(0.1, 50.0, 20001))
+    assert tau == pytest.approx(expected, rel=1e-4)
+    assert delay_margin(plant, static_controller("k", np.array([[0.5 * a]]))) == np.inf
+
+
+def test_simulation_is_the_sampled_loop_and_approaches_lyapunov(problem):
+    p = problem.plant
+    ctrl = design(p, "sof", RHO)
+    dt = 1e-3
+    dp, dc = discretize_plant(p, ctrl, dt), discretize_controller(ctrl, dt)
+    loop = discrete_loop(dp, dc, 1)
+    xi = white_noise(7, 2000, dp.L.shape[1])
+    res = simulate(dp, dc, xi, delay_samples=1)
+    s = np.zeros(loop.Phi.shape[0])
+    z = []
+    for k in range(len(xi)):                          # the same loop, written as one recursion
+        z.append((loop.C_A @ s)[0])
+        s = loop.Phi @ s + loop.L @ xi[k]
+    np.testing.assert_allclose(res.z_A, z, rtol=1e-9, atol=1e-12 * np.abs(z).max())
+    stable, rms_exact, _ = loop_statistics(loop)
+    long = simulate(dp, dc, white_noise(8, 150_000, dp.L.shape[1]), delay_samples=1)
+    assert stable and np.sqrt(np.mean(long.z_A[5000:] ** 2)) == pytest.approx(rms_exact, rel=0.05)
+
+
+def test_saturation_clips_every_applied_voltage(problem):
+    p = problem.plant
+    ctrl = design(p, "sof", 1e-12)
+    dp, dc = discretize_plant(p, ctrl, 1e-3), discretize_controller(ctrl, 1e-3)
+    res = simulate(dp, dc, white_noise(1, 3000, dp.L.shape[1]), voltage_limit=50.0)
+    assert np.max(np.abs(res.V)) <= 50.0 and res.saturated_samples > 0
+    with pytest.raises(ValueError, match="delay_samples = 2; allowed: 0 or 1"):
+        simulate(dp, dc, white_noise(1, 10, dp.L.shape[1]), delay_samples=2)

@@ -16,7 +16,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-threadpoolctl</exec_depend>
-  <!-- scikit-fem and panelaero have no rosdep keys: they install from requirements.txt (pip). -->
+  <!-- scikit-fem, panelaero, python-control and slycot have no rosdep keys: they install from
+       requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>
 

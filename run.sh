@@ -33,10 +33,12 @@ case "$mode" in
     ;;
   main)
     shift || true
-    # Structural model (Eqs. 1-17), aeroelastic model (Eqs. 18-30), buffet loads (Eqs. 31-53).
+    # Structure (Eqs. 1-17), aeroelasticity (18-30), buffet loads (31-53), control (54-63).
     "$VENV/bin/tail-buffet" model --out out/model "$@"
     "$VENV/bin/tail-buffet" aero --out out/aero "$@"
-    exec "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
+    "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
+    "$VENV/bin/tail-buffet" design --out out/design "$@"
+    exec "$VENV/bin/tail-buffet" simulate --out out/simulate "$@"
     ;;
   *)
     echo "usage: ./run.sh [main|test] [extra args]" >&2

@@ -137,7 +137,10 @@ buffet:
 control:
   controller: lqg            # suboptimal (the paper's), sof, lqg, lqr (full state), off
   voltage_limit: 600.0       # +-600 V, as in [1]
-  sensor_noise: 1.0e-8       # velocity-sensor noise intensity of the Kalman filter, (m/s)^2 s
+  # Velocity-sensor noise intensity of the Kalman filter, (m/s)^2 s (0.01 m/s rms over 500 Hz).
+  # It also sets how hard the observer works: at 1e-8 the LQG design destabilises the 12-mode
+  # spillover plant (measured), at 1e-7 it stays stable and loses 0.5 % of reduction.
+  sensor_noise: 1.0e-7
   rho_grid: {min: 1.0e-13, max: 1.0e-6, n: 22}
 
 simulation:

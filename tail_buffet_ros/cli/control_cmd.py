@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from ..control_design.performance import close_loop
-from ..control_design.pipeline import ControlProblem, control_problem, loop_margins, tuned_controller
+from ..control_design.pipeline import (ControlProblem, control_problem, loop_margins, spillover_check,
+                                       tuned_controller)
 from ..control_design.synthesis import CONTROLLERS, Controller
 from ..control_design.tuning import Tuned
 from ..io.config import TailConfig
@@ -90,6 +91,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
     problem = control_problem(cfg, use_cache=not args.no_cache)
     tuned = tuned_controller(cfg, problem)
     summary = design_summary(problem, tuned, cfg.control.voltage_limit)
+    summary["spillover"] = spillover_check(cfg, tuned, use_cache=not args.no_cache)
     if args.export is not None:
         summary["export"] = str(export_design(args.export, problem, tuned))
     if args.out is not None:
@@ -150,6 +152,7 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
         "saturated_fraction": closed.saturated_samples / n_steps,
         "sampled_loop_stable": lyap["closed"][0],
         **loop_margins(problem, tuned),
+        "spillover": spillover_check(cfg, tuned, use_cache=not args.no_cache),
     }
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -60,3 +60,26 @@ def loop_margins(problem: ControlProblem, tuned: Tuned) -> dict[str, object]:
     return {"closed_loop_stable": loop.stable,
             "max_real_eigenvalue": float(np.max(lam.real)),
             "delay_margin_s": delay_margin(problem.plant, tuned.controller)}
+
+
+def spillover_check(config: TailConfig, tuned: Tuned, factor: int = 2,
+                    use_cache: bool = True) -> dict[str, object]:
+    """The design on a plant with ``factor`` times as many structural modes (same aerodynamic and
+    buffet models, fitted for those modes): stability and performance there.
+
+    Full-state LQR has no meaning on a larger state vector and is not evaluated.
+    """
+    n_big = factor * config.modal.n_modes
+    if tuned.controller.full_state:
+        return {"n_modes": n_big, "evaluated": False, "reason": "full-state controller"}
+    if n_big > config.modal.n_modes_computed:
+        return {"n_modes": n_big, "evaluated": False,
+                "reason": f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}"}
+    big = control_problem(config, n_modes=n_big, use_cache=use_cache)
+    loop = close_loop(big.plant, tuned.controller)
+    st = statistics(loop)
+    return {"n_modes": n_big, "evaluated": True, "stable": loop.stable,
+            "max_real_eigenvalue": float(np.max(loop.eigenvalues.real)),
+            "rms_open": big.rms_open, "rms_closed": st.rms_A,
+            "reduction_pct": 100 * (1 - st.rms_A / big.rms_open) if st.stable else None,
+            "max_3sigma_voltage": 3 * st.max_rms_V if st.stable else None}

@@ -328,7 +328,7 @@ class Control:
 
     controller: str = spec("lqg", choices=CONTROLLER_NAMES)
     voltage_limit: float = spec(600.0, lo=0, lo_open=True, unit="V")
-    sensor_noise: float = spec(1e-8, lo=0, lo_open=True, unit="(m/s)^2 s")
+    sensor_noise: float = spec(1e-7, lo=0, lo_open=True, unit="(m/s)^2 s")
     rho_grid: WeightGrid = spec(WeightGrid())
 
 

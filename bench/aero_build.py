@@ -16,14 +16,12 @@ Targets (issue 3): cold under 10 s, cached under 0.5 s on the 2-core machine.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import resource
 import shutil
-import subprocess
-import sys
 import tempfile
 import time
+
+from harness import child_main, run_child
 
 
 def _measure(kind: str, config: str | None) -> dict:
@@ -103,31 +101,22 @@ def _measure(kind: str, config: str | None) -> dict:
     raise ValueError(kind)
 
 
-def _run(kind: str, config: str | None, cache: str) -> dict:
-    env = dict(os.environ, TAIL_BUFFET_CACHE=cache)
-    cmd = [sys.executable, __file__, "--child", kind] + (["--config", config] if config else [])
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=None)
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        result = _measure(args.child, args.config)
-        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps(result))
+        child_main(_measure, args.child, args.config)
         return
     rows = {}
     with tempfile.TemporaryDirectory() as cache:
-        _run("structure", args.config, cache)
+        run_child(__file__, "structure", args.config, cache)
         for kind in ("cold", "cached", "dlm_ours", "dlm_panelaero", "fit_ours", "fit_plain"):
             if kind == "cold":
                 for sub in ("aic", "rfa"):
                     shutil.rmtree(os.path.join(cache, sub), ignore_errors=True)
-            rows[kind] = _run(kind, args.config, cache)
+            rows[kind] = run_child(__file__, kind, args.config, cache)
     for kind, r in rows.items():
         extra = f"   rel_error {r['rel_error']:.5f}" if "rel_error" in r else ""
         print(f"{kind:14s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB{extra}")

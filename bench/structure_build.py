@@ -15,13 +15,11 @@ Targets (issue 2): cold build under 15 s, cached load under 0.5 s, on the 2-core
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import resource
-import subprocess
-import sys
 import tempfile
 import time
+
+from harness import child_main, run_child
 
 
 def _measure(kind: str, config: str | None) -> dict:
@@ -93,13 +91,6 @@ def _measure(kind: str, config: str | None) -> dict:
     return {"seconds": time.perf_counter() - t0}
 
 
-def _run(kind: str, config: str | None, cache: str) -> dict:
-    env = dict(os.environ, TAIL_BUFFET_CACHE=cache)
-    cmd = [sys.executable, __file__, "--child", kind] + (["--config", config] if config else [])
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=None)
@@ -107,9 +98,7 @@ def main() -> None:
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        result = _measure(args.child, args.config)
-        result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps(result))
+        child_main(_measure, args.child, args.config)
         return
     rows = {}
     with tempfile.TemporaryDirectory() as cache:
@@ -120,7 +109,7 @@ def main() -> None:
                     for root, _, files in os.walk(cache):
                         for f in files:
                             os.unlink(os.path.join(root, f))
-                r = _run(kind, args.config, cache)
+                r = run_child(__file__, kind, args.config, cache)
                 best = rows.get(kind)
                 if best is None or r["seconds"] < best["seconds"]:
                     rows[kind] = r

@@ -17,6 +17,16 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: Path) -> Path:
+    """Lay out, write (PNG, 130 dpi) and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
 def _planform(ax, outline: np.ndarray, patches: Sequence[np.ndarray],
               points: dict[str, tuple[float, float]]) -> None:
     closed = np.vstack([outline, outline[:1]])
@@ -60,10 +70,7 @@ def plot_fields(path: Path, xy: np.ndarray, fields: np.ndarray, titles: Sequence
                      ticks=np.linspace(-lim, lim, 5))
         _planform(ax, outline, patches, points)
         ax.set_title(titles[k], fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_gaf_fit(path: Path, k: np.ndarray, Q: np.ndarray, fits: dict[str, tuple[np.ndarray, np.ndarray]],
@@ -85,10 +92,7 @@ def plot_gaf_fit(path: Path, k: np.ndarray, Q: np.ndarray, fits: dict[str, tuple
             ax.set_xlabel("reduced frequency k")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_rfa_study(path: Path, rows: Sequence[dict]) -> Path:
@@ -103,10 +107,7 @@ def plot_rfa_study(path: Path, rows: Sequence[dict]) -> Path:
     ax.set_ylabel("weighted relative error")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_root_locus(path: Path, speeds: np.ndarray, eigenvalues: np.ndarray, f_max_hz: float,
@@ -125,10 +126,7 @@ def plot_root_locus(path: Path, speeds: np.ndarray, eigenvalues: np.ndarray, f_m
     ax.set_xlabel("Re(lambda) (1/s)")
     ax.set_ylabel("Im(lambda) / 2 pi (Hz)")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_vg(path: Path, speeds: np.ndarray, p: np.ndarray, label: str = "p-k") -> Path:
@@ -147,10 +145,7 @@ def plot_vg(path: Path, speeds: np.ndarray, p: np.ndarray, label: str = "p-k") -
     ax2.set_ylabel("frequency (Hz)")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[tuple[int, int]],
@@ -184,10 +179,7 @@ def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[t
     ax2.set_ylabel("coherence |S_ij|^2 / (S_ii S_jj)")
     ax2.set_ylim(0, 1.05)
     fig.suptitle(title + ("  (dashed: filters H H*)" if fitted is not None else ""), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_share: np.ndarray) -> Path:
@@ -201,10 +193,7 @@ def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_shar
     ax.set_title("POD eigenvalues of S_FF (band-energy share)", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_tradeoff(path: Path, curves: dict[str, Sequence], chosen: dict[str, tuple[float, float]],
@@ -226,10 +215,7 @@ def plot_tradeoff(path: Path, curves: dict[str, Sequence], chosen: dict[str, tup
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_displacement(path: Path, t: np.ndarray, open_loop: np.ndarray, closed_loop: np.ndarray) -> Path:
@@ -242,10 +228,7 @@ def plot_displacement(path: Path, t: np.ndarray, open_loop: np.ndarray, closed_l
     ax.set_ylabel("z_A (mm)")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_voltages(path: Path, t: np.ndarray, V: np.ndarray) -> Path:
@@ -260,10 +243,7 @@ def plot_voltages(path: Path, t: np.ndarray, V: np.ndarray) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, dt: float,
@@ -286,7 +266,4 @@ def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, d
     ax.set_ylabel("S_zz (m^2 s/rad, two-sided)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -116,3 +116,25 @@ def test_saturation_clips_every_applied_voltage(problem):
     assert np.max(np.abs(res.V)) <= 50.0 and res.saturated_samples > 0
     with pytest.raises(ValueError, match="delay_samples = 2; allowed: 0 or 1"):
         simulate(dp, dc, white_noise(1, 10, dp.L.shape[1]), delay_samples=2)
+
+
+@pytest.mark.parametrize("name, rho, delay, limit, superposable", [
+    ("sof", 1e-11, 0, 40.0, True), ("lqg", 3e-11, 1, 150.0, True),
+    ("lqg", 1e-11, 1, 40.0, False),   # linear loop unstable at 1 kHz with the delay: stepwise
+])
+def test_windowed_integrator_equals_the_reference_loop(problem, name, rho, delay, limit,
+                                                       superposable):
+    from tail_buffet_ros.simulation.fast import WindowedLoop
+
+    p = problem.plant
+    ctrl = design(p, name, rho)
+    dp, dc = discretize_plant(p, ctrl, 1e-3), discretize_controller(ctrl, 1e-3)
+    xi = white_noise(5, 5000, dp.L.shape[1])            # not a multiple of the window: padding
+    ref = simulate(dp, dc, xi, voltage_limit=limit, delay_samples=delay)
+    windowed = WindowedLoop(discrete_loop(dp, dc, delay), block=16)
+    fast = windowed.run(xi, limit)
+    assert windowed.superposable == superposable
+    assert fast.saturated_samples == ref.saturated_samples
+    assert np.isinf(limit) or ref.saturated_samples > 50
+    np.testing.assert_allclose(fast.z_A, ref.z_A, rtol=0, atol=1e-9 * np.abs(ref.z_A).max())
+    np.testing.assert_allclose(fast.V, ref.V, rtol=0, atol=1e-9 * max(np.abs(ref.V).max(), 1.0))

@@ -16,8 +16,9 @@ from ..control_design.pipeline import (ControlProblem, control_problem, loop_mar
 from ..control_design.synthesis import CONTROLLERS, Controller
 from ..control_design.tuning import Tuned
 from ..io.config import TailConfig
+from ..simulation.fast import WindowedLoop
 from ..simulation.integrate import (discrete_loop, discretize_controller, discretize_plant,
-                                    displacement_psd, loop_statistics, simulate, white_noise)
+                                    displacement_psd, loop_statistics, white_noise)
 
 log = logging.getLogger(__name__)
 
@@ -130,8 +131,8 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
         dplant = discretize_plant(problem.plant, t.controller, dt)
         dctrl = discretize_controller(t.controller, dt)
         xi = white_noise(seed, n_steps, dplant.L.shape[1])      # the same sequence for both
-        results[label] = simulate(dplant, dctrl, xi, limit, s.delay_samples)
         loops[label] = discrete_loop(dplant, dctrl, s.delay_samples)
+        results[label] = WindowedLoop(loops[label]).run(xi, limit)
     rms = {k: float(np.sqrt(np.mean(r.z_A[settle:] ** 2))) for k, r in results.items()}
     lyap = {k: loop_statistics(loop) for k, loop in loops.items()}
     f1 = problem.plant.freq_hz[0]
@@ -166,9 +167,10 @@ def _simulation_plots(out: Path, problem, results, loops, dt, settle) -> list[Pa
 
     f = np.linspace(0.5, min(0.45 / dt, 200.0), 800)
     exact = {k: displacement_psd(loop, f, dt) for k, loop in loops.items()}
-    return [plot_displacement(out / "displacement_A.png", results["open"].t, results["open"].z_A,
+    t = np.arange(len(results["open"].z_A)) * dt
+    return [plot_displacement(out / "displacement_A.png", t, results["open"].z_A,
                               results["closed"].z_A),
-            plot_voltages(out / "voltages.png", results["closed"].t, results["closed"].V),
+            plot_voltages(out / "voltages.png", t, results["closed"].V),
             plot_psd_open_closed(out / "psd_A.png", results["open"].z_A[settle:],
                                  results["closed"].z_A[settle:], dt, f, exact,
                                  problem.plant.freq_hz)]

@@ -114,13 +114,15 @@ def simulate(dplant: DiscretePlant, dctrl: DiscreteController, xi: np.ndarray,
 class DiscreteLoop:
     """The sampled closed loop without saturation: s_{k+1} = Phi s_k + L xi_k.
 
-    s = [x; x_c; V_held] (the held voltages only with a one-sample delay); z_A = C_A s, V = C_V s.
+    s = [x; x_c; V_held] (the held voltages only with a one-sample delay); z_A = C_A s, V = C_V s
+    (the voltage before clipping); G is where a change of the applied voltage enters s.
     """
 
     Phi: np.ndarray
     L: np.ndarray
     C_A: np.ndarray
     C_V: np.ndarray
+    G: np.ndarray
 
 
 def discrete_loop(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> DiscreteLoop:
@@ -143,7 +145,9 @@ def discrete_loop(dplant: DiscretePlant, dctrl: DiscreteController, delay_sample
     L[:n] = dplant.L
     C_A = np.zeros((1, size))
     C_A[0, :n] = dplant.C_A[0]
-    return DiscreteLoop(Phi=Phi, L=L, C_A=C_A, C_V=C_V)
+    G = np.zeros((size, m))
+    G[:n] = dplant.Gamma
+    return DiscreteLoop(Phi=Phi, L=L, C_A=C_A, C_V=C_V, G=G)
 
 
 def loop_statistics(loop: DiscreteLoop) -> tuple[bool, float, np.ndarray]:

@@ -267,3 +267,25 @@ def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, d
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_placement(path: Path, outline: np.ndarray, patches: Sequence[np.ndarray],
+                   candidates: np.ndarray, first_round: np.ndarray, chosen: Sequence[tuple],
+                   reductions: Sequence[float], current: np.ndarray) -> Path:
+    """Sensor candidates (colour: sof reduction with that one sensor), greedy choice, defaults."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    _planform(ax, outline, patches, {})
+    for corners in patches:
+        c = np.vstack([corners, corners[:1]])
+        ax.plot(c[:, 0], c[:, 1], "k-", lw=0.4)
+    sc = ax.scatter(candidates[:, 0], candidates[:, 1], c=100 * first_round, cmap="viridis", s=60)
+    fig.colorbar(sc, ax=ax, label="sof reduction with this sensor alone (%)")
+    for k, ((x, y), r) in enumerate(zip(chosen, reductions)):
+        ax.annotate(f"{k + 1}: {100 * r:.1f} %", (x, y), textcoords="offset points", xytext=(6, -10),
+                    fontsize=8, color="r")
+        ax.plot(x, y, "r+", ms=12)
+    ax.plot(current[:, 0], current[:, 1], "kx", ms=8, label="config sensors")
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title("greedy sensor placement (cumulative sof reduction)", fontsize=10)
+    return _save(fig, path)

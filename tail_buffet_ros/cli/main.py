@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence
 
 from ..exceptions import ConfigError, DataFileError, DimensionError
 from ..io.config import load_config
-from . import aero_cmd, buffet_cmd, control_cmd, model_cmd
+from . import aero_cmd, buffet_cmd, control_cmd, model_cmd, placement_cmd
 
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
@@ -31,6 +31,8 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
                "(Eqs. 54-63)", control_cmd.run_design, control_cmd.add_design_arguments),
     "simulate": ("open- and closed-loop simulation with the same buffet noise (Figs. 8-11)",
                  control_cmd.run_simulate, control_cmd.add_simulate_arguments),
+    "placement": ("greedy velocity-sensor placement for the best static output feedback",
+                  placement_cmd.run_placement, placement_cmd.add_arguments),
 }
 
 

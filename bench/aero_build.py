@@ -21,7 +21,7 @@ import shutil
 import tempfile
 import time
 
-from harness import child_main, run_child
+from harness import child_main, print_table, run_child
 
 
 def _measure(kind: str, config: str | None) -> dict:
@@ -117,9 +117,7 @@ def main() -> None:
                 for sub in ("aic", "rfa"):
                     shutil.rmtree(os.path.join(cache, sub), ignore_errors=True)
             rows[kind] = run_child(__file__, kind, args.config, cache)
-    for kind, r in rows.items():
-        extra = f"   rel_error {r['rel_error']:.5f}" if "rel_error" in r else ""
-        print(f"{kind:14s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB{extra}")
+    print_table(rows)
     d, p = rows["dlm_ours"], rows["dlm_panelaero"]
     same = abs(d["checksum"] / p["checksum"] - 1) < 1e-10
     print(f"DLM speed-up vs panelaero calc_Qjjs (serial): {p['seconds'] / d['seconds']:.1f}x "

@@ -23,3 +23,10 @@ def child_main(measure: Callable[[str, str | None], dict], kind: str, config: st
     result = measure(kind, config)
     result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps(result))
+
+
+def print_table(rows: dict[str, dict]) -> None:
+    """One line per measurement: seconds, peak RSS, and the fit error where there is one."""
+    for kind, r in rows.items():
+        extra = f"   rel_error {r['rel_error']:.5f}" if "rel_error" in r else ""
+        print(f"{kind:16s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB{extra}")

@@ -19,7 +19,7 @@ import os
 import tempfile
 import time
 
-from harness import child_main, run_child
+from harness import child_main, print_table, run_child
 
 
 def _measure(kind: str, config: str | None) -> dict:
@@ -113,8 +113,7 @@ def main() -> None:
                 best = rows.get(kind)
                 if best is None or r["seconds"] < best["seconds"]:
                     rows[kind] = r
-    for kind, r in rows.items():
-        print(f"{kind:16s} {r['seconds']:8.3f} s   peak RSS {r['peak_rss_mb']:7.1f} MB")
+    print_table(rows)
     a, v = rows["assembly_ours"], rows["assembly_vector"]
     pa, pv = (sum(x * x for x in r["probe"]) ** 0.5 for r in (a, v))
     diff = sum((x - y) ** 2 for x, y in zip(a["probe"], v["probe"])) ** 0.5

@@ -138,3 +138,18 @@ def test_windowed_integrator_equals_the_reference_loop(problem, name, rho, delay
     assert np.isinf(limit) or ref.saturated_samples > 50
     np.testing.assert_allclose(fast.z_A, ref.z_A, rtol=0, atol=1e-9 * np.abs(ref.z_A).max())
     np.testing.assert_allclose(fast.V, ref.V, rtol=0, atol=1e-9 * max(np.abs(ref.V).max(), 1.0))
+
+
+def test_tuned_design_is_cached(default_raw, problem, monkeypatch):
+    from tail_buffet_ros.control_design import pipeline
+
+    cfg = coarse_aero_config(default_raw)
+    first = pipeline.tuned_controller(cfg, problem, "sof")
+    def no_tuning(*_, **__):
+        raise AssertionError("the cached design was not reused")
+
+    monkeypatch.setattr(pipeline, "tune", no_tuning)
+    again = pipeline.tuned_controller(cfg, problem, "sof")
+    np.testing.assert_array_equal(again.controller.K, first.controller.K)
+    assert again.reduction == first.reduction and len(again.curve) == len(first.curve)
+    assert again.stats.rms_A == first.stats.rms_A

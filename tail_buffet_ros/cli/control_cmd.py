@@ -90,22 +90,23 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
     """Tune the controller, report it, export it."""
     cfg = _with_controller(args.tail, args.controller)
     problem = control_problem(cfg, use_cache=not args.no_cache)
-    tuned = tuned_controller(cfg, problem)
+    tuned = tuned_controller(cfg, problem, use_cache=not args.no_cache)
     summary = design_summary(problem, tuned, cfg.control.voltage_limit)
     summary["spillover"] = spillover_check(cfg, tuned, use_cache=not args.no_cache)
     if args.export is not None:
         summary["export"] = str(export_design(args.export, problem, tuned))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        summary["artifacts"] = [str(tradeoff_plot(args.out, cfg, problem))]
+        summary["artifacts"] = [str(tradeoff_plot(args.out, cfg, problem, not args.no_cache))]
     return summary
 
 
-def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
+def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem, use_cache: bool) -> Path:
     """Trade-off curves of every controller (reduction against 3-sigma voltage)."""
     from ..analysis.plots import plot_tradeoff
 
-    curves = {name: tuned_controller(cfg, problem, name) for name in CONTROLLERS if name != "off"}
+    curves = {name: tuned_controller(cfg, problem, name, use_cache) for name in CONTROLLERS
+              if name != "off"}
     return plot_tradeoff(out / "tradeoff.png", {n: t.curve for n, t in curves.items()},
                          {n: (100 * t.reduction, 3 * t.stats.max_rms_V) for n, t in curves.items()},
                          cfg.control.voltage_limit)
@@ -120,7 +121,7 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     if not duration > s.settle_s:
         raise ValueError(f"--duration {duration} must exceed simulation.settle_s = {s.settle_s}")
     problem = control_problem(cfg, use_cache=not args.no_cache)
-    tuned = tuned_controller(cfg, problem)
+    tuned = tuned_controller(cfg, problem, use_cache=not args.no_cache)
     off = tuned_controller(cfg, problem, "off")
     dt = 1.0 / s.rate_hz
     n_steps = int(round(duration * s.rate_hz))

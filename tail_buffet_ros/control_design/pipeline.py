@@ -9,11 +9,13 @@ import numpy as np
 
 from ..aero.model import AeroModel, build_aero_model
 from ..buffet.model import BuffetModel, build_buffet_model
-from ..io.config import TailConfig
-from .performance import close_loop, delay_margin, statistics
+from .. import __version__
+from ..io import cache
+from ..io.config import TailConfig, section_hash
+from .performance import Statistics, close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
-from .synthesis import design
-from .tuning import Tuned, tune
+from .synthesis import Controller, design
+from .tuning import TradeoffPoint, Tuned, tune
 
 log = logging.getLogger(__name__)
 
@@ -38,15 +40,47 @@ def control_problem(config: TailConfig, n_modes: int | None = None,
     return ControlProblem(aero=aero, buffet=buffet, plant=plant, rms_open=rms_open)
 
 
-def tuned_controller(config: TailConfig, problem: ControlProblem, name: str | None = None) -> Tuned:
-    """The configured controller, tuned to the voltage limit."""
+#: Config sections that define a tuned design.
+DESIGN_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches", "sensors", "monitor",
+                   "damping", "modal", "aero", "buffet", "control")
+DESIGN_SCHEMA = "design-1"
+
+
+def _save_tuned(key: str, tuned: Tuned) -> None:
+    c, st = tuned.controller, tuned.stats
+    cache.save("design", key, {
+        "name": np.array(c.name), "Ac": c.Ac, "Bc": c.Bc, "Cc": c.Cc, "Dc": c.Dc,
+        "full_state": np.array(c.full_state), "rho": np.array(c.rho),
+        "stable": np.array(st.stable), "rms_A": np.array(st.rms_A), "rms_V": st.rms_V,
+        "reduction": np.array(tuned.reduction), "feasible": np.array(tuned.feasible),
+        "curve": np.array([[p.rho, p.stable, p.reduction, p.max_rms_V] for p in tuned.curve]).reshape(-1, 4)})
+
+
+def _load_tuned(hit: dict) -> Tuned:
+    ctrl = Controller(name=str(hit["name"]), Ac=hit["Ac"], Bc=hit["Bc"], Cc=hit["Cc"], Dc=hit["Dc"],
+                      full_state=bool(hit["full_state"]), rho=float(hit["rho"]))
+    stats = Statistics(bool(hit["stable"]), float(hit["rms_A"]), hit["rms_V"])
+    curve = [TradeoffPoint(float(r), bool(s), float(red), float(v)) for r, s, red, v in hit["curve"]]
+    return Tuned(ctrl, stats, float(hit["reduction"]), curve, bool(hit["feasible"]))
+
+
+def tuned_controller(config: TailConfig, problem: ControlProblem, name: str | None = None,
+                     use_cache: bool = True) -> Tuned:
+    """The configured controller, tuned to the voltage limit (cached by the defining sections)."""
     c = config.control
     name = name or c.controller
     if name == "off":
         ctrl = design(problem.plant, "off", 1.0)
         return Tuned(ctrl, statistics(close_loop(problem.plant, ctrl)), 0.0)
+    key = section_hash(config, DESIGN_SECTIONS,
+                       f"{DESIGN_SCHEMA}|{name}|{problem.plant.n_modes}|{__version__}")
+    hit = cache.load("design", key) if use_cache else None
+    if hit is not None:
+        return _load_tuned(hit)
     tuned = tune(problem.plant, name, c.voltage_limit, c.rho_grid.values(), c.sensor_noise,
                  problem.rms_open)
+    if use_cache:
+        _save_tuned(key, tuned)
     log.info("control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",
              name, tuned.controller.rho, 100 * tuned.reduction, 3 * tuned.stats.max_rms_V,
              "" if tuned.feasible else " (no design met the voltage limit)")

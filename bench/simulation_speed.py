@@ -2,7 +2,7 @@
 
 Run: ``python bench/simulation_speed.py [--controller NAME] [--seconds S]``. On the default tail's
 sampled closed loop (1 kHz, one-sample delay, the configured controller) and the same seeded
-white-noise input, it times (best of three, inputs prepared beforehand):
+white-noise input, it times (fast paths best of five, the others best of three or one; inputs prepared beforehand):
 
 - ``WindowedLoop.run`` (tail_buffet_ros.simulation.fast), linear and with +-600 V saturation;
 - the sample-by-sample reference loop ``simulate`` (the plant node's integrator);
@@ -55,12 +55,12 @@ def main() -> None:
     xi = white_noise(cfg.simulation.seed, n, dp.L.shape[1])
     limit = cfg.control.voltage_limit
     t_setup, fast = best_of(lambda: WindowedLoop(loop), 1)
-    t_fast, res_fast = best_of(lambda: fast.run(xi))
-    t_fast_sat, res_fast_sat = best_of(lambda: fast.run(xi, limit))
+    t_fast, res_fast = best_of(lambda: fast.run(xi), 5)
+    t_fast_sat, res_fast_sat = best_of(lambda: fast.run(xi, limit), 5)
     t_ref, res_ref = best_of(lambda: simulate(dp, dc, xi, np.inf, delay), 1)
     _, res_ref_sat = best_of(lambda: simulate(dp, dc, xi, limit, delay), 1)
     sys = control.ss(loop.Phi, loop.L, np.vstack([loop.C_A, loop.C_V]), 0, dt)
-    t_fr, res_fr = best_of(lambda: control.forced_response(sys, T=np.arange(n) * dt, U=xi.T), 1)
+    t_fr, res_fr = best_of(lambda: control.forced_response(sys, T=np.arange(n) * dt, U=xi.T), 3)
     y_fr = np.asarray(res_fr.outputs)
 
     def rel(a, b):

@@ -141,6 +141,9 @@ control:
   # It also sets how hard the observer works: at 1e-8 the LQG design destabilises the 12-mode
   # spillover plant (measured), at 1e-7 it stays stable and loses 0.5 % of reduction.
   sensor_noise: 1.0e-7
+  # The LQG controller keeps the balanced states with Hankel singular values above this fraction
+  # of the largest (0: full order). Default tail: 24 of 72 states, the same rms within 0.1 %.
+  lqg_hsv_tolerance: 1.0e-4
   rho_grid: {min: 1.0e-13, max: 1.0e-6, n: 22}
 
 simulation:

@@ -118,16 +118,16 @@ def test_saturation_clips_every_applied_voltage(problem):
         simulate(dp, dc, white_noise(1, 10, dp.L.shape[1]), delay_samples=2)
 
 
-@pytest.mark.parametrize("name, rho, delay, limit, superposable", [
-    ("sof", 1e-11, 0, 40.0, True), ("lqg", 3e-11, 1, 150.0, True),
-    ("lqg", 1e-11, 1, 40.0, False),   # linear loop unstable at 1 kHz with the delay: stepwise
+@pytest.mark.parametrize("name, rho, noise, delay, limit, superposable", [
+    ("sof", 1e-11, 1e-7, 0, 40.0, True), ("lqg", 3e-11, 1e-7, 1, 150.0, True),
+    ("lqg", 1e-11, 1e-8, 1, 40.0, False),  # linear loop unstable at 1 kHz with the delay: stepwise
 ])
-def test_windowed_integrator_equals_the_reference_loop(problem, name, rho, delay, limit,
+def test_windowed_integrator_equals_the_reference_loop(problem, name, rho, noise, delay, limit,
                                                        superposable):
     from tail_buffet_ros.simulation.fast import WindowedLoop
 
     p = problem.plant
-    ctrl = design(p, name, rho)
+    ctrl = design(p, name, rho, sensor_noise=noise)
     dp, dc = discretize_plant(p, ctrl, 1e-3), discretize_controller(ctrl, 1e-3)
     xi = white_noise(5, 5000, dp.L.shape[1])            # not a multiple of the window: padding
     ref = simulate(dp, dc, xi, voltage_limit=limit, delay_samples=delay)
@@ -153,3 +153,13 @@ def test_tuned_design_is_cached(default_raw, problem, monkeypatch):
     np.testing.assert_array_equal(again.controller.K, first.controller.K)
     assert again.reduction == first.reduction and len(again.curve) == len(first.curve)
     assert again.stats.rms_A == first.stats.rms_A
+
+
+def test_lqg_balanced_truncation_keeps_the_performance(problem):
+    p = problem.plant
+    full = design(p, "lqg", RHO)
+    reduced = design(p, "lqg", RHO, hsv_tolerance=1e-4)
+    assert reduced.Ac.shape[0] < full.Ac.shape[0]
+    s_full, s_red = (statistics(close_loop(p, c)) for c in (full, reduced))
+    assert s_red.stable and s_red.rms_A == pytest.approx(s_full.rms_A, rel=5e-3)
+    np.testing.assert_allclose(s_red.rms_V, s_full.rms_V, rtol=2e-2)

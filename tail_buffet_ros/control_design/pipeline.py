@@ -43,7 +43,7 @@ def control_problem(config: TailConfig, n_modes: int | None = None,
 #: Config sections that define a tuned design.
 DESIGN_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches", "sensors", "monitor",
                    "damping", "modal", "aero", "buffet", "control")
-DESIGN_SCHEMA = "design-1"
+DESIGN_SCHEMA = "design-2"
 
 
 def _save_tuned(key: str, tuned: Tuned) -> None:
@@ -78,7 +78,7 @@ def tuned_controller(config: TailConfig, problem: ControlProblem, name: str | No
     if hit is not None:
         return _load_tuned(hit)
     tuned = tune(problem.plant, name, c.voltage_limit, c.rho_grid.values(), c.sensor_noise,
-                 problem.rms_open)
+                 problem.rms_open, hsv_tolerance=c.lqg_hsv_tolerance)
     if use_cache:
         _save_tuned(key, tuned)
     log.info("control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",

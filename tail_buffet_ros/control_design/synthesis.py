@@ -12,7 +12,9 @@ J = E[x^T Q x + V^T R V] under the plant's unit white-noise buffet input, with Q
   (the suboptimal one where it stabilises) with a step that never increases J, so it is never
   worse than ``suboptimal``. Written by hand: python-control has no static output-feedback design.
 - ``lqg``: steady Kalman filter on the sensors (process noise: the buffet input; sensor noise
-  intensity from the config) with the LQR gain: a dynamic controller.
+  intensity from the config) with the LQR gain: a dynamic controller, reduced by balanced
+  truncation (B. C. Moore, IEEE TAC 26, 1981; slycot) to the states whose Hankel singular values
+  exceed ``hsv_tolerance`` of the largest (on the default tail 24 of 72, same rms to 0.1 %).
 - ``lqr``: full-state feedback, the bound that no output feedback can beat.
 - ``off``: no control.
 
@@ -152,19 +154,32 @@ def sof_gain(plant: Plant, rho: float, K0: np.ndarray, max_iter: int = 200,
     return K
 
 
-def lqg_controller(plant: Plant, rho: float, sensor_noise: float) -> Controller:
-    """Kalman filter on the sensors plus the LQR gain, as x_c' = A_c x_c + B_c y, V = C_c x_c."""
+def lqg_controller(plant: Plant, rho: float, sensor_noise: float,
+                   hsv_tolerance: float = 0.0) -> Controller:
+    """Kalman filter on the sensors plus the LQR gain, as x_c' = A_c x_c + B_c y, V = C_c x_c.
+
+    With ``hsv_tolerance`` > 0 (and a stable A_c) the controller is balanced and truncated.
+    """
     F, _ = lqr_gain(plant, rho)
     n_y = plant.C_y.shape[0]
     L, _, _ = control.lqe(plant.A, plant.B_w, plant.C_y, np.eye(plant.B_w.shape[1]),
                           sensor_noise * np.eye(n_y))
     L = np.asarray(L)
     Ac = plant.A - plant.B_u @ F - L @ plant.C_y
-    return Controller(name="lqg", Ac=Ac, Bc=L, Cc=-F, Dc=np.zeros((F.shape[0], n_y)), rho=rho)
+    Dc = np.zeros((F.shape[0], n_y))
+    if hsv_tolerance > 0 and is_stable(Ac):
+        full = control.ss(Ac, L, -F, Dc)
+        hsv = np.real(control.hankel_singular_values(full))
+        order = int(np.sum(hsv > hsv_tolerance * hsv[0]))
+        if order < Ac.shape[0]:
+            red = control.balred(full, order, method="truncate")
+            return Controller(name="lqg", Ac=np.asarray(red.A), Bc=np.asarray(red.B),
+                              Cc=np.asarray(red.C), Dc=np.asarray(red.D), rho=rho)
+    return Controller(name="lqg", Ac=Ac, Bc=L, Cc=-F, Dc=Dc, rho=rho)
 
 
-def design(plant: Plant, name: str, rho: float, sensor_noise: float = 1e-8,
-           sof_start: np.ndarray | None = None) -> Controller:
+def design(plant: Plant, name: str, rho: float, sensor_noise: float = 1e-7,
+           sof_start: np.ndarray | None = None, hsv_tolerance: float = 0.0) -> Controller:
     """One controller of :data:`CONTROLLERS` at weight ``rho``."""
     if name == "off":
         return static_controller("off", np.zeros((plant.B_u.shape[1], plant.C_y.shape[0])))
@@ -180,5 +195,5 @@ def design(plant: Plant, name: str, rho: float, sensor_noise: float = 1e-8,
                 start = np.zeros_like(start)  # the open loop is stable: zero gain stabilises
         return static_controller("sof", sof_gain(plant, rho, start), rho=rho)
     if name == "lqg":
-        return lqg_controller(plant, rho, sensor_noise)
+        return lqg_controller(plant, rho, sensor_noise, hsv_tolerance)
     raise ValueError(f"controller {name!r}; allowed: {', '.join(CONTROLLERS)}")

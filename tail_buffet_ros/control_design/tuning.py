@@ -42,7 +42,7 @@ class Tuned:
 
 
 def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
-         sensor_noise: float, rms_open: float, refine: int = 12) -> Tuned:
+         sensor_noise: float, rms_open: float, refine: int = 12, hsv_tolerance: float = 0.0) -> Tuned:
     """Sweep ``rho_grid`` (descending = more control) and refine the best feasible design."""
     curve, best = [], None
     previous = None
@@ -50,7 +50,8 @@ def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
     for rho in rhos:
         try:
             ctrl = design(plant, name, float(rho), sensor_noise,
-                          sof_start=previous.K if (name == "sof" and previous is not None) else None)
+                          sof_start=previous.K if (name == "sof" and previous is not None) else None,
+                          hsv_tolerance=hsv_tolerance)
         except (ValueError, np.linalg.LinAlgError):
             curve.append(TradeoffPoint(float(rho), False, np.nan, np.nan))
             continue
@@ -62,7 +63,7 @@ def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
         if st.stable and SIGMA * st.max_rms_V <= voltage_limit and (best is None or red > best[2]):
             best = (ctrl, st, red)
     if best is None:
-        ctrl = design(plant, name, float(rhos[0]), sensor_noise)
+        ctrl = design(plant, name, float(rhos[0]), sensor_noise, hsv_tolerance=hsv_tolerance)
         st = statistics(close_loop(plant, ctrl))
         return Tuned(ctrl, st, 1 - st.rms_A / rms_open if st.stable else np.nan, curve, False)
     # Bisection between the best feasible rho and the next heavier-control grid point.
@@ -75,7 +76,8 @@ def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
             mid = float(np.sqrt(lo * hi))
             try:
                 trial = design(plant, name, mid, sensor_noise,
-                               sof_start=ctrl.K if name == "sof" else None)
+                               sof_start=ctrl.K if name == "sof" else None,
+                               hsv_tolerance=hsv_tolerance)
             except (ValueError, np.linalg.LinAlgError):
                 hi = mid
                 continue

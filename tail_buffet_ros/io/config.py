@@ -329,6 +329,7 @@ class Control:
     controller: str = spec("lqg", choices=CONTROLLER_NAMES)
     voltage_limit: float = spec(600.0, lo=0, lo_open=True, unit="V")
     sensor_noise: float = spec(1e-7, lo=0, lo_open=True, unit="(m/s)^2 s")
+    lqg_hsv_tolerance: float = spec(1e-4, lo=0, hi=1, hi_open=True)
     rho_grid: WeightGrid = spec(WeightGrid())
 
 

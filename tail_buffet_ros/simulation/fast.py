@@ -3,9 +3,9 @@
 The loop s_{k+1} = Phi s_k + L xi_k is linear between saturation events, so it is advanced in
 windows of W samples with matrix-matrix products instead of W matrix-vector steps: each window is
 split into S segments of B samples; the segments' zero-state responses run side by side (B batched
-steps), the segment boundaries follow from Phi^B (S steps), and the boundaries' free responses run
-side by side again (B steps). That is 2B + S products on (n x n)(n x S) blocks instead of W
-(n x n)(n x 1) ones, and the same numbers up to rounding.
+steps), the segment boundaries follow from Phi^B (S steps), and the boundaries' free responses
+come out of the output maps C Phi^i in one product. That is B + S products on (n x n)(n x S)
+blocks instead of W (n x n)(n x 1) ones, and the same numbers up to rounding.
 
 Saturation: where an applied voltage V_j = C_V s_j leaves [-limit, limit], the clipped difference
 d_j enters the plant as G d_j (G: the voltage input of the loop state), and by superposition
@@ -48,6 +48,12 @@ class WindowedLoop:
         self.C = np.vstack([loop.C_A, loop.C_V])                 # outputs: z_A, V
         n = loop.Phi.shape[0]
         self.Phi_B = np.linalg.matrix_power(loop.Phi, block)
+        # Output maps C Phi^i, i < B, for the segments' free responses (p x n each, p << n).
+        self.C_pow = np.empty((block, self.C.shape[0], n))
+        M = self.C.copy()
+        for i in range(block):
+            self.C_pow[i] = M
+            M = M @ loop.Phi
         # Impulse responses of the voltage corrections: outputs C Phi^i G, states Phi^i G.
         self.state_imp = np.empty((self.W, n, loop.G.shape[1]))
         X = loop.G.copy()
@@ -72,10 +78,8 @@ class WindowedLoop:
         bounds[:, 0] = s0
         for j in range(S):                                       # segment boundaries
             bounds[:, j + 1] = self.Phi_B @ bounds[:, j] + X[:, j]
-        H = bounds[:, :S].copy()
-        for i in range(B):                                       # free responses
-            Y[:, i] += (self.C @ H).T
-            H = Phi @ H
+        B_, p = self.C_pow.shape[:2]                              # free responses, one GEMM
+        Y += (self.C_pow.reshape(B_ * p, -1) @ bounds[:, :S]).reshape(B_, p, S).transpose(2, 0, 1)
         return Y.reshape(S * B, -1), bounds[:, S]
 
     def _stepwise(self, noise: np.ndarray, voltage_limit: float) -> FastResult:

@@ -138,8 +138,9 @@ def test_design_export(coarse_control_config, tmp_path, capsys, suffix):
         s = json.loads(capsys.readouterr().out)
         assert s["controller"] == name and s["closed_loop_stable"] and s["meets_voltage_limit"]
         assert s["delay_margin_s"] > 0 and 0 < s["reduction_pct"] < 100
+        assert len(s["least_damped_eigenvalues"]) == 8 and min(s["least_damped_ratios"]) > 0
         data = dict(np.load(path)) if suffix == ".npz" else scipy.io.loadmat(path)
-        assert keys | {"A", "B_u", "B_w", "C_y", "C_A"} <= set(data)
+        assert keys | {"A", "B_u", "B_w", "C_y", "C_A", "closed_loop_eigenvalues"} <= set(data)
         assert data["C_y"].shape[0] == 4 and data["B_u"].shape[1] == 9
 
 

@@ -163,3 +163,29 @@ def test_lqg_balanced_truncation_keeps_the_performance(problem):
     s_full, s_red = (statistics(close_loop(p, c)) for c in (full, reduced))
     assert s_red.stable and s_red.rms_A == pytest.approx(s_full.rms_A, rel=5e-3)
     np.testing.assert_allclose(s_red.rms_V, s_full.rms_V, rtol=2e-2)
+
+
+def _loop_with_delay(p, K: np.ndarray, dt: float, d: int) -> np.ndarray:
+    """Sampled static loop V_k = -K y_{k-d} (shift register of d commands); its Phi."""
+    dp = discretize_plant(p, static_controller("k", K), dt)
+    n, m = dp.Phi.shape[0], K.shape[0]
+    size = n + d * m
+    Phi = np.zeros((size, size))
+    Phi[:n, :n] = dp.Phi
+    Phi[:n, n + (d - 1) * m:] = dp.Gamma                      # oldest command drives the plant
+    Phi[n:n + m, :n] = -K @ p.C_y                             # newest command
+    for i in range(1, d):
+        Phi[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    return Phi
+
+
+def test_delay_margin_matches_the_sampled_loop_with_delayed_commands(problem):
+    """The continuous delay margin brackets the largest stable whole-sample delay at 2 kHz."""
+    p = problem.plant
+    ctrl = design(p, "sof", 1e-11)
+    tau = delay_margin(p, ctrl)
+    dt = 5e-4
+    stable = [np.max(np.abs(np.linalg.eigvals(_loop_with_delay(p, ctrl.K, dt, d)))) < 1
+              for d in range(1, int(tau / dt) + 4)]
+    d_max = stable.index(False)          # first unstable delay in samples (1-based list offset)
+    assert abs(d_max * dt - tau) <= 1.5 * dt

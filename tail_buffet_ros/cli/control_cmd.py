@@ -58,6 +58,7 @@ def export_design(path: Path, problem: ControlProblem, tuned: Tuned) -> Path:
     p = problem.plant
     arrays = {"A": p.A, "B_u": p.B_u, "B_w": p.B_w, "C_y": p.C_y, "C_A": p.C_A,
               **controller_arrays(tuned.controller),
+              "closed_loop_eigenvalues": close_loop(p, tuned.controller).eigenvalues,
               "rho": np.atleast_1d(tuned.controller.rho or 0.0),
               "controller": np.array(tuned.controller.name),
               "full_state": np.array(tuned.controller.full_state)}
@@ -74,6 +75,8 @@ def export_design(path: Path, problem: ControlProblem, tuned: Tuned) -> Path:
 def design_summary(problem: ControlProblem, tuned: Tuned, limit: float) -> dict[str, Any]:
     """Reduction, voltages, stability and delay margin of one tuned design."""
     lam = close_loop(problem.plant, tuned.controller).eigenvalues
+    osc = lam[lam.imag > 0]
+    least = osc[np.argsort(-osc.real / np.abs(osc))][:8]      # smallest damping ratios first
     return {"controller": tuned.controller.name,
             "rho": tuned.controller.rho,
             "lyapunov_rms_open": problem.rms_open,
@@ -83,7 +86,10 @@ def design_summary(problem: ControlProblem, tuned: Tuned, limit: float) -> dict[
             "voltage_limit": limit,
             "meets_voltage_limit": bool(3 * tuned.stats.max_rms_V <= limit * (1 + 1e-9)),
             **loop_margins(problem, tuned),
-            "n_closed_loop_eigenvalues": int(lam.size)}
+            "n_closed_loop_eigenvalues": int(lam.size),
+            "least_damped_eigenvalues": [[float(z.real), float(z.imag)] for z in least],
+            "least_damped_frequencies_hz": [float(abs(z.imag)) / (2 * np.pi) for z in least],
+            "least_damped_ratios": [float(-z.real / abs(z)) for z in least]}
 
 
 def run_design(args: argparse.Namespace) -> dict[str, Any]:

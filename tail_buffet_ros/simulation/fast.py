@@ -1,11 +1,12 @@
 """Fast exact simulation of the sampled closed loop, with voltage saturation.
 
 The loop s_{k+1} = Phi s_k + L xi_k is linear between saturation events, so it is advanced in
-windows of W samples with matrix-matrix products instead of W matrix-vector steps: each window is
-split into S segments of B samples; the segments' zero-state responses run side by side (B batched
-steps), the segment boundaries follow from Phi^B (S steps), and the boundaries' free responses
-come out of the output maps C Phi^i in one product. That is B + S products on (n x n)(n x S)
-blocks instead of W (n x n)(n x 1) ones, and the same numbers up to rounding.
+windows of W = B S samples with large matrix products instead of W matrix-vector steps: within
+each of the S segments of B samples, the zero-state outputs are the block-Toeplitz matrix of the
+Markov parameters C Phi^k L times the segment's unit increments, and the zero-state end state is
+[Phi^(B-1) L ... L] times them (two products for all segments at once); the segment boundaries
+follow from Phi^B (S steps), and the boundaries' free responses come from the output maps
+C Phi^i in one more product. The same numbers as the recursion, up to rounding.
 
 Saturation: where an applied voltage V_j = C_V s_j leaves [-limit, limit], the clipped difference
 d_j enters the plant as G d_j (G: the voltage input of the loop state), and by superposition
@@ -40,16 +41,29 @@ class FastResult:
 
 
 class WindowedLoop:
-    """Pre-computed powers of one sampled loop for windows of ``block * block`` samples."""
+    """Pre-computed powers of one sampled loop for windows of ``block * segments`` samples."""
 
-    def __init__(self, loop: DiscreteLoop, block: int = 32) -> None:
+    def __init__(self, loop: DiscreteLoop, block: int = 16, segments: int = 64) -> None:
         self.loop, self.B = loop, block
-        self.W = block * block
+        self.W = block * segments
         self.C = np.vstack([loop.C_A, loop.C_V])                 # outputs: z_A, V
         n = loop.Phi.shape[0]
+        d = loop.L.shape[1]
         self.Phi_B = np.linalg.matrix_power(loop.Phi, block)
+        # Zero-state responses of a segment straight from the unit increments xi: outputs through
+        # the block-Toeplitz matrix of the Markov parameters C Phi^k L, end states through
+        # [Phi^(B-1) L ... L]. Two large products per window instead of B small ones.
+        powers_L = [loop.L]
+        for _ in range(block - 1):
+            powers_L.append(loop.Phi @ powers_L[-1])
+        self.end_map = np.hstack(powers_L[::-1])                  # (n, B d)
+        p = self.C.shape[0]
+        self.toeplitz = np.zeros((block * p, block * d))
+        for i in range(1, block):
+            for l in range(i):
+                self.toeplitz[i * p:(i + 1) * p, l * d:(l + 1) * d] = self.C @ powers_L[i - 1 - l]
         # Output maps C Phi^i, i < B, for the segments' free responses (p x n each, p << n).
-        self.C_pow = np.empty((block, self.C.shape[0], n))
+        self.C_pow = np.empty((block, p, n))
         M = self.C.copy()
         for i in range(block):
             self.C_pow[i] = M
@@ -64,16 +78,14 @@ class WindowedLoop:
         norms = np.linalg.norm(self.state_imp, axis=(1, 2))
         self.superposable = bool(norms.max() <= MAX_GROWTH * max(norms[0], 1e-300))
 
-    def _linear_window(self, s0: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Outputs (W, p) and end state of the linear loop over one window of increments."""
+    def _linear_window(self, s0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Outputs (W, p) and end state of the linear loop over one window of unit increments."""
         B, Phi = self.B, self.loop.Phi
-        S = noise.shape[0] // B
-        seg = noise.reshape(S, B, -1)                            # (S, B, n)
-        X = np.zeros((Phi.shape[0], S))
-        Y = np.empty((S, B, self.C.shape[0]))
-        for i in range(B):                                       # zero-state responses
-            Y[:, i] = (self.C @ X).T
-            X = Phi @ X + seg[:, i].T
+        S = xi.shape[0] // B
+        seg = xi.reshape(S, B * xi.shape[1]).T                   # (B d, S)
+        p = self.C.shape[0]
+        Y = (self.toeplitz @ seg).reshape(B, p, S).transpose(2, 0, 1).copy()  # zero-state outputs
+        X = self.end_map @ seg                                   # zero-state end states
         bounds = np.empty((Phi.shape[0], S + 1))
         bounds[:, 0] = s0
         for j in range(S):                                       # segment boundaries
@@ -99,14 +111,13 @@ class WindowedLoop:
     def run(self, xi: np.ndarray, voltage_limit: float = np.inf) -> FastResult:
         """Simulate from rest over the standard normal increments ``xi`` (n_steps, dim)."""
         n_steps = xi.shape[0]
-        noise = xi @ self.loop.L.T
         if np.isfinite(voltage_limit) and not self.superposable:
-            return self._stepwise(noise, voltage_limit)
+            return self._stepwise(xi @ self.loop.L.T, voltage_limit)
         s = np.zeros(self.loop.Phi.shape[0])
         out = np.empty((n_steps, self.C.shape[0]))
         saturated = 0
         for k0 in range(0, n_steps, self.W):
-            chunk = noise[k0:k0 + self.W]
+            chunk = xi[k0:k0 + self.W]
             w = chunk.shape[0]
             if w < self.W:                                       # pad the last window
                 chunk = np.vstack([chunk, np.zeros((self.W - w, chunk.shape[1]))])

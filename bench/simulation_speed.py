@@ -2,7 +2,7 @@
 
 Run: ``python bench/simulation_speed.py [--controller NAME] [--seconds S]``. On the default tail's
 sampled closed loop (1 kHz, one-sample delay, the configured controller) and the same seeded
-white-noise input, it times (fast paths best of five, the others best of three or one; inputs prepared beforehand):
+white-noise input, it times (interleaved rounds, best of each; inputs prepared beforehand):
 
 - ``WindowedLoop.run`` (tail_buffet_ros.simulation.fast), linear and with +-600 V saturation;
 - the sample-by-sample reference loop ``simulate`` (the plant node's integrator);
@@ -41,7 +41,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=None)
     parser.add_argument("--controller", default=None)
-    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--seconds", type=float, default=100.0)
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds")
     args = parser.parse_args()
     cfg = load_config(args.config)
     problem = control_problem(cfg)
@@ -55,12 +56,19 @@ def main() -> None:
     xi = white_noise(cfg.simulation.seed, n, dp.L.shape[1])
     limit = cfg.control.voltage_limit
     t_setup, fast = best_of(lambda: WindowedLoop(loop), 1)
-    t_fast, res_fast = best_of(lambda: fast.run(xi), 5)
-    t_fast_sat, res_fast_sat = best_of(lambda: fast.run(xi, limit), 5)
+    sys = control.ss(loop.Phi, loop.L, np.vstack([loop.C_A, loop.C_V]), 0, dt)
+    # Interleaved rounds, best of each: this machine is shared and its speed drifts.
+    times: dict[str, list[float]] = {"fast": [], "fast_sat": [], "fr": []}
+    for _ in range(args.rounds):
+        t, res_fast = best_of(lambda: fast.run(xi), 1)
+        times["fast"].append(t)
+        t, res_fast_sat = best_of(lambda: fast.run(xi, limit), 1)
+        times["fast_sat"].append(t)
+        t, res_fr = best_of(lambda: control.forced_response(sys, T=np.arange(n) * dt, U=xi.T), 1)
+        times["fr"].append(t)
+    t_fast, t_fast_sat, t_fr = (min(times[k]) for k in ("fast", "fast_sat", "fr"))
     t_ref, res_ref = best_of(lambda: simulate(dp, dc, xi, np.inf, delay), 1)
     _, res_ref_sat = best_of(lambda: simulate(dp, dc, xi, limit, delay), 1)
-    sys = control.ss(loop.Phi, loop.L, np.vstack([loop.C_A, loop.C_V]), 0, dt)
-    t_fr, res_fr = best_of(lambda: control.forced_response(sys, T=np.arange(n) * dt, U=xi.T), 3)
     y_fr = np.asarray(res_fr.outputs)
 
     def rel(a, b):

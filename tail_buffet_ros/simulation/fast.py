@@ -43,7 +43,7 @@ class FastResult:
 class WindowedLoop:
     """Pre-computed powers of one sampled loop for windows of ``block * segments`` samples."""
 
-    def __init__(self, loop: DiscreteLoop, block: int = 16, segments: int = 64) -> None:
+    def __init__(self, loop: DiscreteLoop, block: int = 12, segments: int = 96) -> None:
         self.loop, self.B = loop, block
         self.W = block * segments
         self.C = np.vstack([loop.C_A, loop.C_V])                 # outputs: z_A, V
@@ -68,6 +68,7 @@ class WindowedLoop:
         for i in range(block):
             self.C_pow[i] = M
             M = M @ loop.Phi
+        self.C_pow_T = self.C_pow.reshape(block * p, n).T         # (n, B p)
         # Impulse responses of the voltage corrections: outputs C Phi^i G, states Phi^i G.
         self.state_imp = np.empty((self.W, n, loop.G.shape[1]))
         X = loop.G.copy()
@@ -80,19 +81,18 @@ class WindowedLoop:
 
     def _linear_window(self, s0: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Outputs (W, p) and end state of the linear loop over one window of unit increments."""
-        B, Phi = self.B, self.loop.Phi
+        B, p = self.B, self.C.shape[0]
         S = xi.shape[0] // B
-        seg = xi.reshape(S, B * xi.shape[1]).T                   # (B d, S)
-        p = self.C.shape[0]
-        Y = (self.toeplitz @ seg).reshape(B, p, S).transpose(2, 0, 1).copy()  # zero-state outputs
-        X = self.end_map @ seg                                   # zero-state end states
-        bounds = np.empty((Phi.shape[0], S + 1))
-        bounds[:, 0] = s0
+        seg = xi.reshape(S, B * xi.shape[1])                     # (S, B d), one row a segment
+        Y = (seg @ self.toeplitz.T).reshape(S, B, p)             # zero-state outputs
+        X = seg @ self.end_map.T                                 # zero-state end states (S, n)
+        bounds = np.empty((S + 1, X.shape[1]))                   # rows: contiguous matvecs
+        bounds[0] = s0
+        Phi_BT = self.Phi_B.T
         for j in range(S):                                       # segment boundaries
-            bounds[:, j + 1] = self.Phi_B @ bounds[:, j] + X[:, j]
-        B_, p = self.C_pow.shape[:2]                              # free responses, one GEMM
-        Y += (self.C_pow.reshape(B_ * p, -1) @ bounds[:, :S]).reshape(B_, p, S).transpose(2, 0, 1)
-        return Y.reshape(S * B, -1), bounds[:, S]
+            bounds[j + 1] = bounds[j] @ Phi_BT + X[j]
+        Y += (bounds[:S] @ self.C_pow_T).reshape(S, B, p)        # free responses, one GEMM
+        return Y.reshape(S * B, p), bounds[S]
 
     def _stepwise(self, noise: np.ndarray, voltage_limit: float) -> FastResult:
         """Sample-by-sample saturated recursion of the loop (for loops unstable without clipping)."""

@@ -66,6 +66,11 @@ patches:
   - {name: P9, chord_start: 0.58, chord_end: 0.81, y_start: 0.130, y_end: 0.190}
 
 # Velocity sensors s1-s4 (z-velocity, Eqs. 57-58) and response monitoring point A (Fig. 7 of [1]).
+# Sensors near the leading and trailing edges at half span and near the tip see both bending and
+# torsion. `tail-buffet placement` (greedy over a 3 x 4 planform grid) reaches the same tuned sof
+# reduction with its best four points as with these (35.6 % either way): at +-600 V the voltage
+# limit, not the sensing, bounds the reduction, so the placement is kept. A sits at the tip
+# trailing edge, where buffet deflection is largest.
 sensors:
   - {name: s1, x: 0.22, y: 0.25}
   - {name: s2, x: 0.48, y: 0.25}

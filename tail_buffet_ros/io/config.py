@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
+import numpy as np
 import yaml
 
 from ..exceptions import ConfigError
@@ -312,10 +313,8 @@ class WeightGrid:
         if not self.min < self.max:
             raise ValueError(f"control.rho_grid.min ({self.min}) must be < max ({self.max})")
 
-    def values(self):
+    def values(self) -> np.ndarray:
         """The grid (ascending)."""
-        import numpy as np
-
         return np.geomspace(self.min, self.max, self.n)
 
 

@@ -51,7 +51,9 @@ piezo:
       - [0.0, 13.281e-9, 0.0]
       - [0.0, 0.0, 11.510e-9]
 
-# Nine patches, 3 x 3 over the high-strain root region. Chordwise edges are fractions of the
+# Nine patches, 3 x 3 over the high-strain root region. Measured authority (LQR bound / LQG rms
+# reduction at +-600 V): this layout 42 / 40 %; rows up to y = 0.28 m 50 / 47 %; rows to 0.28 m and
+# columns over 0.03-0.97 of the chord 57 / 54 %. Chordwise edges are fractions of the
 # local chord; spanwise edges in metres. Numbering: P1-P3 root row (LE to TE), P4-P6 middle row,
 # P7-P9 outer row (the actuator numbering of Figs. 9-11 of [1]).
 patches:

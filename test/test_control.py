@@ -189,3 +189,12 @@ def test_delay_margin_matches_the_sampled_loop_with_delayed_commands(problem):
               for d in range(1, int(tau / dt) + 4)]
     d_max = stable.index(False)          # first unstable delay in samples (1-based list offset)
     assert abs(d_max * dt - tau) <= 1.5 * dt
+
+
+def test_per_sample_noise_draws_equal_the_block_draw():
+    """The plant node draws xi_k one sample at a time; the offline run draws the block at once."""
+    from tail_buffet_ros.simulation.integrate import white_noise
+
+    block = white_noise(11, 200, 13)
+    rng = np.random.default_rng(11)
+    np.testing.assert_array_equal(block, np.array([rng.standard_normal(13) for _ in range(200)]))

@@ -75,37 +75,68 @@ def white_noise(seed: int, n_steps: int, dim: int) -> np.ndarray:
     return np.random.default_rng(seed).standard_normal((n_steps, dim))
 
 
+class PlantStepper:
+    """The sampled plant advanced one sample at a time (what the plant node runs).
+
+    ``outputs()`` gives the measurements y_k and z_A,k of the current state; ``advance(V, xi)``
+    applies the voltages V_k (clipped to the limit) with the unit increment xi_k.
+    """
+
+    def __init__(self, dplant: DiscretePlant, voltage_limit: float = np.inf) -> None:
+        self.dplant, self.voltage_limit = dplant, voltage_limit
+        self.x = np.zeros(dplant.Phi.shape[0])
+
+    def outputs(self) -> tuple[np.ndarray, float]:
+        """(y_k, z_A,k)."""
+        return self.dplant.C_meas @ self.x, float(self.dplant.C_A[0] @ self.x)
+
+    def advance(self, V: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, bool]:
+        """x_{k+1} = Phi x_k + Gamma clip(V_k) + L xi_k; returns (applied V, clipped?)."""
+        applied = np.clip(V, -self.voltage_limit, self.voltage_limit)
+        d = self.dplant
+        self.x = d.Phi @ self.x + d.Gamma @ applied + d.L @ xi
+        return applied, bool(np.any(applied != V))
+
+
+class ControllerStepper:
+    """The sampled controller: V_cmd,k = C_d x_c,k + D_d y_k, x_c,k+1 = A_d x_c,k + B_d y_k."""
+
+    def __init__(self, dctrl: DiscreteController) -> None:
+        self.dctrl = dctrl
+        self.xc = np.zeros(dctrl.Ad.shape[0])
+
+    def command(self, y: np.ndarray) -> np.ndarray:
+        """The voltages answering measurement y_k (and the controller state update)."""
+        c = self.dctrl
+        if c.Ad.shape[0] == 0:
+            return c.Dd @ y
+        V = c.Dd @ y + c.Cd @ self.xc
+        self.xc = c.Ad @ self.xc + c.Bd @ y
+        return V
+
+
 def simulate(dplant: DiscretePlant, dctrl: DiscreteController, xi: np.ndarray,
              voltage_limit: float = np.inf, delay_samples: int = 0) -> SimulationResult:
-    """Run the closed loop over the increments ``xi`` (n_steps, n_states) from rest."""
+    """Run the closed loop over the increments ``xi`` (n_steps, n_states) from rest, sample by
+    sample with the same steppers as the ROS nodes."""
     if delay_samples not in (0, 1):
         raise ValueError(f"delay_samples = {delay_samples}; allowed: 0 or 1")
     n_steps = xi.shape[0]
-    noise = xi @ dplant.L.T
-    x = np.zeros(dplant.Phi.shape[0])
-    xc = np.zeros(dctrl.Ad.shape[0])
+    plant, ctrl = PlantStepper(dplant, voltage_limit), ControllerStepper(dctrl)
     m = dplant.Gamma.shape[1]
     held = np.zeros(m)
     z_A = np.empty(n_steps)
     y_out = np.empty((n_steps, dplant.C_meas.shape[0]))
     V_out = np.empty((n_steps, m))
-    Phi, Gamma, C, CA = dplant.Phi, dplant.Gamma, dplant.C_meas, dplant.C_A[0]
-    Ad, Bd, Cd, Dd = dctrl.Ad, dctrl.Bd, dctrl.Cd, dctrl.Dd
-    dynamic = Ad.shape[0] > 0
     saturated = 0
     for k in range(n_steps):
-        y = C @ x
-        command = Dd @ y + (Cd @ xc if dynamic else 0.0)
-        if dynamic:
-            xc = Ad @ xc + Bd @ y
+        y, z_A[k] = plant.outputs()
+        command = ctrl.command(y)
         applied = held if delay_samples else command
         held = command
-        clipped = np.clip(applied, -voltage_limit, voltage_limit)
-        saturated += int(np.any(clipped != applied))
-        z_A[k] = CA @ x
         y_out[k] = y
-        V_out[k] = clipped
-        x = Phi @ x + Gamma @ clipped + noise[k]
+        V_out[k], clipped = plant.advance(applied, xi[k])
+        saturated += int(clipped)
     t = np.arange(n_steps) * dplant.dt
     return SimulationResult(t=t, z_A=z_A, y=y_out, V=V_out, saturated_samples=saturated)
 

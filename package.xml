@@ -16,8 +16,15 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-threadpoolctl</exec_depend>
-  <!-- scikit-fem, panelaero, python-control and slycot have no rosdep keys: they install from
-       requirements.txt (pip). -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <!-- scikit-fem, panelaero, python-control, slycot, mcap and mcap-ros2-support have no rosdep
+       keys: they install from requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,0 +1,24 @@
+"""Process environment for ROS 2 before ``rclpy.init()``.
+
+- DDS discovery stays on loopback: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is the default
+  (FastDDS would otherwise multicast discovery on every interface); a value the user set wins.
+- ``AMENT_PREFIX_PATH`` includes the Python prefix, where ``pip install`` puts the package's
+  ``share/`` data and the ROS wheels their ``.msg`` definitions (a venv does not set it).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+DISCOVERY = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+
+
+def prepare_environment(environ: dict | None = None) -> dict:
+    """Set the defaults above in ``environ`` (default: ``os.environ``); returns it."""
+    env = os.environ if environ is None else environ
+    env.setdefault(DISCOVERY, "LOCALHOST")
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes + [sys.prefix])
+    return env

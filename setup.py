@@ -1,4 +1,4 @@
-"""ament_python package setup: `colcon build` puts executables in lib/tail_buffet_ros for `ros2 run`."""
+"""ament_python setup: `colcon build` puts the executables in lib/tail_buffet_ros (`ros2 run`)."""
 
 from glob import glob
 
@@ -15,8 +15,18 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
-    install_requires=["numpy", "scipy", "scikit-fem", "panelaero", "threadpoolctl", "control",
-                      "slycot", "matplotlib", "PyYAML", "setuptools"],
+    install_requires=[
+        "numpy",
+        "scipy",
+        "scikit-fem",
+        "panelaero",
+        "threadpoolctl",
+        "control",
+        "slycot",
+        "matplotlib",
+        "PyYAML",
+        "setuptools",
+    ],
     python_requires=">=3.10",
     zip_safe=True,
     maintainer="tail_buffet_ros maintainers",

@@ -70,33 +70,48 @@ def _measure(kind: str, config: str | None) -> dict:
             start = rfa.fit_roger(table, m)  # same kind of start: Roger's roots and rank-1 lags
 
             def unpack(p):
-                A1, A2 = p[:n * n].reshape(n, n), p[n * n:2 * n * n].reshape(n, n)
-                D = p[2 * n * n:2 * n * n + n * m].reshape(n, m)
-                E = p[2 * n * n + n * m:2 * n * n + 2 * n * m].reshape(m, n)
+                A1, A2 = p[: n * n].reshape(n, n), p[n * n : 2 * n * n].reshape(n, n)
+                D = p[2 * n * n : 2 * n * n + n * m].reshape(n, m)
+                E = p[2 * n * n + n * m : 2 * n * n + 2 * n * m].reshape(m, n)
                 return A1, A2, D, E, np.exp(p[-m:])
 
             def residual(p):
                 A1, A2, D, E, g = unpack(p)
                 lag = s[:, None] / (s[:, None] + g[None])
-                fit = (table.Q0[None] + s[:, None, None] * A1 + (s ** 2)[:, None, None] * A2
-                       + np.einsum("im,lm,mj->lij", D, lag, E))
+                fit = (
+                    table.Q0[None]
+                    + s[:, None, None] * A1
+                    + (s**2)[:, None, None] * A2
+                    + np.einsum("im,lm,mj->lij", D, lag, E)
+                )
                 d = W * (fit - Q)
                 return np.concatenate([d.real.ravel(), d.imag.ravel()])
 
             svds = [np.linalg.svd(L) for L in np.split(start.D, m, axis=1)]
             D = np.column_stack([u[:, 0] * np.sqrt(sv[0]) for u, sv, _ in svds])
             E = np.vstack([vt[0] * np.sqrt(sv[0]) for _, sv, vt in svds])
-            p0 = np.concatenate([start.A1.ravel(), start.A2.ravel(), D.ravel(), E.ravel(),
-                                 np.log(-start.R[::n])])
+            p0 = np.concatenate(
+                [start.A1.ravel(), start.A2.ravel(), D.ravel(), E.ravel(), np.log(-start.R[::n])]
+            )
             lo, hi = np.full(p0.shape, -np.inf), np.full(p0.shape, np.inf)
             lo[-m:], hi[-m:] = np.log(rfa.ROOT_BOUNDS * kk.max())
             p0[-m:] = np.clip(p0[-m:], lo[-m:] + 1e-9, hi[-m:] - 1e-9)
-            sol = least_squares(residual, p0, bounds=(lo, hi), method="trf", x_scale="jac",
-                                ftol=rfa.FIT_TOL, xtol=rfa.FIT_TOL, max_nfev=100 * len(p0))
+            sol = least_squares(
+                residual,
+                p0,
+                bounds=(lo, hi),
+                method="trf",
+                x_scale="jac",
+                ftol=rfa.FIT_TOL,
+                xtol=rfa.FIT_TOL,
+                max_nfev=100 * len(p0),
+            )
             r = residual(sol.x)
             ref = W * Q
-            error = float(np.linalg.norm(r) / np.linalg.norm(np.concatenate([ref.real.ravel(),
-                                                                            ref.imag.ravel()])))
+            error = float(
+                np.linalg.norm(r)
+                / np.linalg.norm(np.concatenate([ref.real.ravel(), ref.imag.ravel()]))
+            )
         return {"seconds": time.perf_counter() - t0, "rel_error": error}
     raise ValueError(kind)
 
@@ -120,13 +135,19 @@ def main() -> None:
     print_table(rows)
     d, p = rows["dlm_ours"], rows["dlm_panelaero"]
     same = abs(d["checksum"] / p["checksum"] - 1) < 1e-10
-    print(f"DLM speed-up vs panelaero calc_Qjjs (serial): {p['seconds'] / d['seconds']:.1f}x "
-          f"(same matrices: {same})")
+    print(
+        f"DLM speed-up vs panelaero calc_Qjjs (serial): {p['seconds'] / d['seconds']:.1f}x "
+        f"(same matrices: {same})"
+    )
     f, g = rows["fit_ours"], rows["fit_plain"]
-    print(f"minimum-state fit speed-up vs plain finite-difference least squares: "
-          f"{g['seconds'] / f['seconds']:.1f}x (errors {f['rel_error']:.5f} vs {g['rel_error']:.5f})")
-    print(f"cold GAF + RFA {rows['cold']['seconds']:.2f} s (target < 10 s), cached "
-          f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)")
+    print(
+        f"minimum-state fit speed-up vs plain finite-difference least squares: "
+        f"{g['seconds'] / f['seconds']:.1f}x (errors {f['rel_error']:.5f} vs {g['rel_error']:.5f})"
+    )
+    print(
+        f"cold GAF + RFA {rows['cold']['seconds']:.2f} s (target < 10 s), cached "
+        f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)"
+    )
 
 
 if __name__ == "__main__":

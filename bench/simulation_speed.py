@@ -1,4 +1,4 @@
-"""Benchmark: closed-loop simulation speed, the project's integrator against control.forced_response.
+"""Benchmark: closed-loop simulation speed of the project's integrator vs control.forced_response.
 
 Run: ``python bench/simulation_speed.py [--controller NAME] [--seconds S]``. On the default tail's
 sampled closed loop (1 kHz, one-sample delay, the configured controller) and the same seeded
@@ -23,8 +23,13 @@ import numpy as np
 from tail_buffet_ros.control_design.pipeline import control_problem, tuned_controller
 from tail_buffet_ros.io.config import load_config
 from tail_buffet_ros.simulation.fast import WindowedLoop
-from tail_buffet_ros.simulation.integrate import (discrete_loop, discretize_controller,
-                                                  discretize_plant, simulate, white_noise)
+from tail_buffet_ros.simulation.integrate import (
+    discrete_loop,
+    discretize_controller,
+    discretize_plant,
+    simulate,
+    white_noise,
+)
 
 
 def best_of(fn, repeat: int = 3) -> tuple[float, object]:
@@ -74,19 +79,29 @@ def main() -> None:
     def rel(a, b):
         return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
-    print(f"closed loop: {tuned.controller.name}, {loop.Phi.shape[0]} states, {n} steps at "
-          f"{1 / dt:.0f} Hz ({args.seconds:g} s), delay {delay}")
+    print(
+        f"closed loop: {tuned.controller.name}, {loop.Phi.shape[0]} states, {n} steps at "
+        f"{1 / dt:.0f} Hz ({args.seconds:g} s), delay {delay}"
+    )
     print(f"WindowedLoop set-up           {t_setup:8.3f} s")
-    print(f"WindowedLoop linear           {t_fast:8.3f} s  {args.seconds / t_fast:7.0f}x real time")
-    print(f"WindowedLoop +-{limit:.0f} V         {t_fast_sat:8.3f} s  "
-          f"{args.seconds / t_fast_sat:7.0f}x real time  ({res_fast_sat.saturated_samples} clipped)")
+    print(
+        f"WindowedLoop linear           {t_fast:8.3f} s  {args.seconds / t_fast:7.0f}x real time"
+    )
+    print(
+        f"WindowedLoop +-{limit:.0f} V         {t_fast_sat:8.3f} s  "
+        f"{args.seconds / t_fast_sat:7.0f}x real time  ({res_fast_sat.saturated_samples} clipped)"
+    )
     print(f"reference loop (simulate)     {t_ref:8.3f} s  {args.seconds / t_ref:7.0f}x real time")
     print(f"control.forced_response       {t_fr:8.3f} s  {args.seconds / t_fr:7.0f}x real time")
-    print(f"speed-up vs forced_response: {t_fr / t_fast:.1f}x (target >= 10x); vs reference loop "
-          f"{t_ref / t_fast:.1f}x")
-    print(f"agreement: forced_response {rel(res_fast.z_A, y_fr[0]):.1e}, reference "
-          f"{rel(res_fast.z_A, res_ref.z_A):.1e}, saturated reference "
-          f"{rel(res_fast_sat.z_A, res_ref_sat.z_A):.1e} (required <= 1e-9)")
+    print(
+        f"speed-up vs forced_response: {t_fr / t_fast:.1f}x (target >= 10x); vs reference loop "
+        f"{t_ref / t_fast:.1f}x"
+    )
+    print(
+        f"agreement: forced_response {rel(res_fast.z_A, y_fr[0]):.1e}, reference "
+        f"{rel(res_fast.z_A, res_ref.z_A):.1e}, saturated reference "
+        f"{rel(res_fast_sat.z_A, res_ref_sat.z_A):.1e} (required <= 1e-9)"
+    )
 
 
 if __name__ == "__main__":

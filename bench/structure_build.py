@@ -36,7 +36,11 @@ def _measure(kind: str, config: str | None) -> dict:
         from skfem import Basis, ElementHexS2, ElementVector
         from skfem.models.elasticity import lame_parameters, linear_elasticity
 
-        from tail_buffet_ros.structure.assembly import INTORDER, elastic_stiffness, gradient_products
+        from tail_buffet_ros.structure.assembly import (
+            INTORDER,
+            elastic_stiffness,
+            gradient_products,
+        )
         from tail_buffet_ros.structure.materials import isotropic_stiffness
         from tail_buffet_ros.structure.mesh import build_mesh
 
@@ -51,8 +55,12 @@ def _measure(kind: str, config: str | None) -> dict:
             order = (np.arange(3)[None, :] * N + np.arange(N)[:, None]).ravel()
             K = K[order][:, order]
         else:
-            vb = Basis(tm.mesh, ElementVector(ElementHexS2()), intorder=INTORDER,
-                       elements=tm.host_elements)
+            vb = Basis(
+                tm.mesh,
+                ElementVector(ElementHexS2()),
+                intorder=INTORDER,
+                elements=tm.host_elements,
+            )
             K = linear_elasticity(*lame_parameters(mat.E, mat.nu)).assemble(vb)
         elapsed = time.perf_counter() - t0
         probe = np.random.default_rng(0).normal(size=K.shape[0])
@@ -79,8 +87,13 @@ def _measure(kind: str, config: str | None) -> dict:
         else:
             w2, _ = eigsh(system.K.tocsc(), k=k, M=system.M.tocsc(), sigma=0.0)
             omega = np.sqrt(np.sort(w2))
-            Koc = sp.bmat([[system.K, sp.csr_matrix(system.B_V)],
-                           [sp.csr_matrix(system.B_V.T), sp.csr_matrix(system.K_VV)]], format="csc")
+            Koc = sp.bmat(
+                [
+                    [system.K, sp.csr_matrix(system.B_V)],
+                    [sp.csr_matrix(system.B_V.T), sp.csr_matrix(system.K_VV)],
+                ],
+                format="csc",
+            )
             Moc = sp.block_diag([system.M, sp.csr_matrix((m, m))], format="csc")
             eigsh(Koc, k=cfg.modal.n_modes, M=Moc, sigma=0.0)
             splu(system.K.tocsc()).solve(system.B_V)
@@ -103,8 +116,14 @@ def main() -> None:
     rows = {}
     with tempfile.TemporaryDirectory() as cache:
         for _ in range(args.repeat):
-            for kind in ("cold", "cached", "assembly_ours", "assembly_vector", "solve_ours",
-                         "solve_scipy"):
+            for kind in (
+                "cold",
+                "cached",
+                "assembly_ours",
+                "assembly_vector",
+                "solve_ours",
+                "solve_scipy",
+            ):
                 if kind == "cold":  # start from an empty cache every repeat
                     for root, _, files in os.walk(cache):
                         for f in files:
@@ -118,13 +137,20 @@ def main() -> None:
     pa, pv = (sum(x * x for x in r["probe"]) ** 0.5 for r in (a, v))
     diff = sum((x - y) ** 2 for x, y in zip(a["probe"], v["probe"])) ** 0.5
     same = diff <= 1e-12 * max(pa, pv)
-    print(f"assembly speed-up vs skfem vector form: {v['seconds'] / a['seconds']:.1f}x "
-          f"(same matrix: {same})")
+    print(
+        f"assembly speed-up vs skfem vector form: {v['seconds'] / a['seconds']:.1f}x "
+        f"(same matrix: {same})"
+    )
     s, b = rows["solve_ours"], rows["solve_scipy"]
-    print(f"eigen+open-circuit+static speed-up vs scipy defaults: {b['seconds'] / s['seconds']:.1f}x "
-          f"(f1 {s['f1_hz']:.6f} vs {b['f1_hz']:.6f} Hz)")
-    print(f"cold build {rows['cold']['seconds']:.2f} s (target < 15 s), cached load "
-          f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)")
+    print(
+        f"eigen+open-circuit+static speed-up vs scipy defaults: "
+        f"{b['seconds'] / s['seconds']:.1f}x "
+        f"(f1 {s['f1_hz']:.6f} vs {b['f1_hz']:.6f} Hz)"
+    )
+    print(
+        f"cold build {rows['cold']['seconds']:.2f} s (target < 15 s), cached load "
+        f"{rows['cached']['seconds']:.3f} s (target < 0.5 s)"
+    )
 
 
 if __name__ == "__main__":

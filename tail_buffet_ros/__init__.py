@@ -1,6 +1,7 @@
-"""tail_buffet_ros: software-in-the-loop suite for piezoelectric vertical-tail buffeting alleviation.
+"""tail_buffet_ros: SIL suite for piezoelectric vertical-tail buffeting alleviation.
 
-The numerical core (structure, aero, buffet, control, simulation) imports no ROS; the nodes are thin
+The numerical core (structure, aero, buffet, control, simulation) imports no ROS; the nodes are
+thin
 adapters over it. Equation numbers in docstrings refer to [1].
 
 References

@@ -26,19 +26,36 @@ def raw_with(raw: dict, **sections) -> dict:
     return out
 
 
-def plate_config(raw: dict, *, chord: float, span: float, thickness: float, n_chord: int,
-                 n_span: int, E: float = 70e9, nu: float = 0.3, rho: float = 2700.0,
-                 patches: list | None = None) -> TailConfig:
+def plate_config(
+    raw: dict,
+    *,
+    chord: float,
+    span: float,
+    thickness: float,
+    n_chord: int,
+    n_span: int,
+    E: float = 70e9,
+    nu: float = 0.3,
+    rho: float = 2700.0,
+    patches: list | None = None,
+) -> TailConfig:
     """A rectangular, unswept plate clamped at y = 0, derived from the default config."""
-    cfg = raw_with(raw,
-                   geometry={"root_chord": chord, "tip_chord": chord, "span": span,
-                             "sweep_le_deg": 0.0, "thickness": thickness},
-                   material={"E": E, "nu": nu, "rho": rho},
-                   mesh={"n_chord": n_chord, "n_span": n_span},
-                   patches=patches or [],
-                   sensors=[{"name": "s1", "x": chord / 2, "y": span / 2}],
-                   monitor={"name": "A", "x": chord, "y": span},
-                   modal={"n_modes": 5, "n_modes_computed": 6})
+    cfg = raw_with(
+        raw,
+        geometry={
+            "root_chord": chord,
+            "tip_chord": chord,
+            "span": span,
+            "sweep_le_deg": 0.0,
+            "thickness": thickness,
+        },
+        material={"E": E, "nu": nu, "rho": rho},
+        mesh={"n_chord": n_chord, "n_span": n_span},
+        patches=patches or [],
+        sensors=[{"name": "s1", "x": chord / 2, "y": span / 2}],
+        monitor={"name": "A", "x": chord, "y": span},
+        modal={"n_modes": 5, "n_modes_computed": 6},
+    )
     return parse_config(cfg)
 
 
@@ -57,11 +74,18 @@ def coarse_aero_config(raw: dict, sweep_le_deg: float | None = None, **aero) -> 
     if sweep_le_deg is not None:
         geometry["sweep_le_deg"] = sweep_le_deg
     a = copy.deepcopy(raw["aero"])
-    a.update({"panels": {"n_chord": 8, "n_span": 6},
-              "reduced_frequencies": {"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"}})
+    a.update(
+        {
+            "panels": {"n_chord": 8, "n_span": 6},
+            "reduced_frequencies": {"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"},
+        }
+    )
     a.update(aero)
     out = raw_with(raw, geometry=geometry, mesh={"n_chord": 10, "n_span": 10}, aero=a)
     if sweep_le_deg is not None:  # keep the points on the re-swept planform
-        out["sensors"] = [{"name": "s1", "x": 0.1, "y": 0.25}, {"name": "s2", "x": 0.25, "y": 0.25}]
+        out["sensors"] = [
+            {"name": "s1", "x": 0.1, "y": 0.25},
+            {"name": "s2", "x": 0.25, "y": 0.25},
+        ]
         out["monitor"] = {"name": "A", "x": 0.0 if sweep_le_deg < 0 else 0.5, "y": 0.5}
     return parse_config(out)

@@ -68,14 +68,17 @@ def test_pod_captures_a_fully_coherent_field_in_one_mode():
 def test_tracking_follows_modes_through_an_eigenvalue_crossing():
     omega = np.linspace(1.0, 10.0, 50)
     v1, v2 = np.array([1.0, 1.0, 0.0]) / np.sqrt(2), np.array([1.0, -1.0, 0.0]) / np.sqrt(2)
-    l1, l2 = 10.0 - omega, omega      # cross at omega = 5
-    S = l1[:, None, None] * np.outer(v1, v1)[None] + l2[:, None, None] * np.outer(v2, v2)[None] \
+    l1, l2 = 10.0 - omega, omega  # cross at omega = 5
+    S = (
+        l1[:, None, None] * np.outer(v1, v1)[None]
+        + l2[:, None, None] * np.outer(v2, v2)[None]
         + 1e-3 * np.diag([0, 0, 1.0])[None]
+    )
     lam, vec = tracked_eigenpairs(S)
-    np.testing.assert_allclose(lam[:, 0], l1, atol=1e-9)       # mode 0 stays v1 throughout
+    np.testing.assert_allclose(lam[:, 0], l1, atol=1e-9)  # mode 0 stays v1 throughout
     assert np.all(np.abs(vec[:, :, 0] @ v1) > 1 - 1e-9)
     overlap = np.abs(np.einsum("kim,kim->km", vec[:-1].conj(), vec[1:]))
-    assert np.all(overlap[:, :2] > 1 - 1e-9)                    # continuous, no sign flips
+    assert np.all(overlap[:, :2] > 1 - 1e-9)  # continuous, no sign flips
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".csv"])
@@ -83,10 +86,18 @@ def test_measured_file_round_trip_gives_the_same_filters(config, model, tmp_path
     path = write_cross_spectrum(tmp_path / f"sff{suffix}", model.spectrum)
     back = read_cross_spectrum(path)
     np.testing.assert_allclose(back.S, model.spectrum.S, rtol=1e-15)
-    from_file = build_buffet_model(_with_buffet(config, source="file", file=str(path)), use_cache=False)
-    np.testing.assert_allclose(from_file.filters.denominators, model.filters.denominators, rtol=1e-9)
-    np.testing.assert_allclose(from_file.filters.numerators, model.filters.numerators, rtol=1e-8,
-                               atol=1e-12 * np.abs(model.filters.numerators).max())
+    from_file = build_buffet_model(
+        _with_buffet(config, source="file", file=str(path)), use_cache=False
+    )
+    np.testing.assert_allclose(
+        from_file.filters.denominators, model.filters.denominators, rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        from_file.filters.numerators,
+        model.filters.numerators,
+        rtol=1e-8,
+        atol=1e-12 * np.abs(model.filters.numerators).max(),
+    )
 
 
 def test_measured_file_errors_name_the_problem(model, tmp_path):
@@ -139,7 +150,9 @@ def test_van_loan_covariance_reproduces_the_continuous_lyapunov_solution():
     L = noise_factor(Qd)
     np.testing.assert_allclose(L @ L.T, Qd, atol=1e-15)
     Phi2, Gamma = zoh(np.array([[-2.0]]), np.array([[3.0]]), 0.1)
-    assert Phi2[0, 0] == pytest.approx(np.exp(-0.2)) and Gamma[0, 0] == pytest.approx(1.5 * (1 - np.exp(-0.2)))
+    assert Phi2[0, 0] == pytest.approx(np.exp(-0.2)) and Gamma[0, 0] == pytest.approx(
+        1.5 * (1 - np.exp(-0.2))
+    )
 
 
 @pytest.mark.slow
@@ -159,8 +172,8 @@ def test_sampled_loads_reproduce_target_psds_and_coherence(model):
     for k in range(n):
         x = Phi @ x + xi[k]
         y[k] = C @ x
-    freq, G = scipy.signal.welch(y, fs=fs, nperseg=2048, axis=0)      # one-sided, per Hz
-    S_est = G / 2                                                       # two-sided, per rad/s
+    freq, G = scipy.signal.welch(y, fs=fs, nperseg=2048, axis=0)  # one-sided, per Hz
+    S_est = G / 2  # two-sided, per rad/s
     s = model.spectrum
     f_t = s.omega / (2 * np.pi)
     for col, i in enumerate(pts):

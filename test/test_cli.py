@@ -1,4 +1,4 @@
-"""The ``tail-buffet`` command: JSON on stdout only, artifacts, cache reuse, clear config errors."""
+"""The ``tail-buffet`` command: JSON on stdout only, artifacts, cache reuse, clear errors."""
 
 from __future__ import annotations
 
@@ -53,7 +53,9 @@ def test_second_run_reuses_the_cache(coarse_config, capsys, monkeypatch):
 
 def test_bad_config_exits_2_with_the_key(tmp_path, default_raw, capsys):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(yaml.safe_dump(raw_with(default_raw, material={"E": 40e9, "nu": 0.6, "rho": 2765.0})))
+    bad.write_text(
+        yaml.safe_dump(raw_with(default_raw, material={"E": 40e9, "nu": 0.6, "rho": 2765.0}))
+    )
     assert main(["model", "--config", str(bad), "--json"]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
@@ -61,16 +63,31 @@ def test_bad_config_exits_2_with_the_key(tmp_path, default_raw, capsys):
 
 
 def test_console_stdout_is_one_json_object(coarse_config):
-    proc = subprocess.run([sys.executable, "-m", "tail_buffet_ros.cli.main", "model", "--config",
-                           str(coarse_config), "--json"], capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tail_buffet_ros.cli.main",
+            "model",
+            "--config",
+            str(coarse_config),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert isinstance(json.loads(proc.stdout), dict)
     assert "structure:" in proc.stderr  # progress goes to stderr
 
 
 def test_aero_json_and_export(tmp_path, default_raw, capsys):
     raw = raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})
-    raw["aero"] = dict(raw["aero"], panels={"n_chord": 8, "n_span": 6},
-                       reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"})
+    raw["aero"] = dict(
+        raw["aero"],
+        panels={"n_chord": 8, "n_span": 6},
+        reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"},
+    )
     path = tmp_path / "coarse_aero.yaml"
     path.write_text(yaml.safe_dump(raw))
     export = tmp_path / "exp" / "aero.npz"
@@ -119,8 +136,11 @@ def test_bad_buffet_file_exits_2(tmp_path, default_raw, capsys):
 @pytest.fixture()
 def coarse_control_config(tmp_path, default_raw):
     raw = raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})
-    raw["aero"] = dict(raw["aero"], panels={"n_chord": 8, "n_span": 6},
-                       reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"})
+    raw["aero"] = dict(
+        raw["aero"],
+        panels={"n_chord": 8, "n_span": 6},
+        reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"},
+    )
     raw["control"] = dict(raw["control"], rho_grid={"min": 1e-13, "max": 1e-6, "n": 12})
     path = tmp_path / "coarse_control.yaml"
     path.write_text(yaml.safe_dump(raw))
@@ -133,8 +153,21 @@ def test_design_export(coarse_control_config, tmp_path, capsys, suffix):
 
     for name, keys in (("sof", {"K"}), ("lqg", {"Ac", "Bc", "Cc", "Dc"})):
         path = tmp_path / f"{name}{suffix}"
-        assert main(["design", "--config", str(coarse_control_config), "--controller", name,
-                     "--json", "--export", str(path)]) == 0
+        assert (
+            main(
+                [
+                    "design",
+                    "--config",
+                    str(coarse_control_config),
+                    "--controller",
+                    name,
+                    "--json",
+                    "--export",
+                    str(path),
+                ]
+            )
+            == 0
+        )
         s = json.loads(capsys.readouterr().out)
         assert s["controller"] == name and s["closed_loop_stable"] and s["meets_voltage_limit"]
         assert s["delay_margin_s"] > 0 and 0 < s["reduction_pct"] < 100
@@ -145,22 +178,79 @@ def test_design_export(coarse_control_config, tmp_path, capsys, suffix):
 
 
 def test_simulate_json(coarse_control_config, capsys):
-    assert main(["simulate", "--config", str(coarse_control_config), "--controller", "sof",
-                 "--duration", "4", "--seed", "3", "--json"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--config",
+                str(coarse_control_config),
+                "--controller",
+                "sof",
+                "--duration",
+                "4",
+                "--seed",
+                "3",
+                "--json",
+            ]
+        )
+        == 0
+    )
     s = json.loads(capsys.readouterr().out)
-    for key in ("rms_open", "rms_closed", "reduction_pct", "max_abs_voltage", "closed_loop_stable",
-                "lyapunov_rms_open", "lyapunov_rms_closed", "delay_margin_s"):
+    for key in (
+        "rms_open",
+        "rms_closed",
+        "reduction_pct",
+        "max_abs_voltage",
+        "closed_loop_stable",
+        "lyapunov_rms_open",
+        "lyapunov_rms_closed",
+        "delay_margin_s",
+    ):
         assert key in s
     assert s["rms_closed"] < s["rms_open"] and s["max_abs_voltage"] <= 600.0
     assert main(["simulate", "--config", str(coarse_control_config), "--duration", "1"]) == 2
 
 
 def test_placement_two_sensors(coarse_control_config, capsys, tmp_path):
-    assert main(["placement", "--config", str(coarse_control_config), "--n-sensors", "2", "--json",
-                 "--chord-fractions", "0.2", "0.8", "--span-fractions", "0.7", "1.0",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "placement",
+                "--config",
+                str(coarse_control_config),
+                "--n-sensors",
+                "2",
+                "--json",
+                "--chord-fractions",
+                "0.2",
+                "0.8",
+                "--span-fractions",
+                "0.7",
+                "1.0",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     s = json.loads(capsys.readouterr().out)
     assert len(s["greedy"]) == 2 and len(s["candidates"]) == 4
     assert s["greedy"][1]["reduction_pct"] > 0 and (tmp_path / "placement.png").stat().st_size > 0
-    assert main(["placement", "--config", str(coarse_control_config), "--n-sensors", "5",
-                 "--chord-fractions", "0.2", "0.8", "--span-fractions", "0.7", "1.0"]) == 2
+    assert (
+        main(
+            [
+                "placement",
+                "--config",
+                str(coarse_control_config),
+                "--n-sensors",
+                "5",
+                "--chord-fractions",
+                "0.2",
+                "0.8",
+                "--span-fractions",
+                "0.7",
+                "1.0",
+            ]
+        )
+        == 2
+    )

@@ -40,18 +40,45 @@ def _set(raw, path: str, value):
     return out
 
 
-@pytest.mark.parametrize("path, value, expect", [
-    ("geometry.thickness", -0.003, r"tail.geometry.thickness = -0.003 is invalid; allowed: 0 < value (m)"),
-    ("geometry.thickness", "thick", "tail.geometry.thickness = 'thick' is invalid; allowed: a number"),
-    ("material.nu", 0.5, "tail.material.nu = 0.5 is invalid; allowed: -1 < value < 0.5"),
-    ("material.E", 0, "tail.material.E = 0 is invalid; allowed: 0 < value (Pa)"),
-    ("mesh.n_chord", 2.5, "tail.mesh.n_chord = 2.5 is invalid; allowed: an integer"),
-    ("mesh.n_span", True, "tail.mesh.n_span = True is invalid; allowed: an integer"),
-    ("piezo.voigt_order", "abaqus", "tail.piezo.voigt_order = 'abaqus' is invalid; allowed: one of 'ansys', 'ieee'"),
-    ("geometry.sweep_le_deg", float("nan"), "tail.geometry.sweep_le_deg = nan is invalid; allowed: a finite number"),
-    ("patches.0.chord_end", 1.2, "tail.patches[0].chord_end = 1.2 is invalid; allowed: 0 <= value <= 1"),
-    ("damping.ratios", [0.02], "tail.damping.ratios = [0.02] is invalid; allowed: a list of 2 values"),
-])
+@pytest.mark.parametrize(
+    "path, value, expect",
+    [
+        (
+            "geometry.thickness",
+            -0.003,
+            r"tail.geometry.thickness = -0.003 is invalid; allowed: 0 < value (m)",
+        ),
+        (
+            "geometry.thickness",
+            "thick",
+            "tail.geometry.thickness = 'thick' is invalid; allowed: a number",
+        ),
+        ("material.nu", 0.5, "tail.material.nu = 0.5 is invalid; allowed: -1 < value < 0.5"),
+        ("material.E", 0, "tail.material.E = 0 is invalid; allowed: 0 < value (Pa)"),
+        ("mesh.n_chord", 2.5, "tail.mesh.n_chord = 2.5 is invalid; allowed: an integer"),
+        ("mesh.n_span", True, "tail.mesh.n_span = True is invalid; allowed: an integer"),
+        (
+            "piezo.voigt_order",
+            "abaqus",
+            "tail.piezo.voigt_order = 'abaqus' is invalid; allowed: one of 'ansys', 'ieee'",
+        ),
+        (
+            "geometry.sweep_le_deg",
+            float("nan"),
+            "tail.geometry.sweep_le_deg = nan is invalid; allowed: a finite number",
+        ),
+        (
+            "patches.0.chord_end",
+            1.2,
+            "tail.patches[0].chord_end = 1.2 is invalid; allowed: 0 <= value <= 1",
+        ),
+        (
+            "damping.ratios",
+            [0.02],
+            "tail.damping.ratios = [0.02] is invalid; allowed: a list of 2 values",
+        ),
+    ],
+)
 def test_bad_values_name_key_and_range(default_raw, path, value, expect):
     assert expect in _error(_set(default_raw, path, value))
 
@@ -96,8 +123,11 @@ def test_duplicate_names(default_raw):
 
 def test_piezo_needs_exactly_one_form(default_raw):
     raw = copy.deepcopy(default_raw)
-    raw["piezo"]["strain_form"] = {"s_E": [[0.0] * 6] * 6, "d": [[0.0] * 3] * 6,
-                                   "eps_T": [[0.0] * 3] * 3}
+    raw["piezo"]["strain_form"] = {
+        "s_E": [[0.0] * 6] * 6,
+        "d": [[0.0] * 3] * 6,
+        "eps_T": [[0.0] * 3] * 3,
+    }
     assert "exactly one of piezo.stress_form" in _error(raw)
     raw = _set(default_raw, "piezo.stress_form.e", [[0.0, 0.0, 1.0]] * 5)
     assert "piezo.e must be a 6x3 matrix" in _error(raw)

@@ -6,15 +6,26 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from tail_buffet_ros.control_design.performance import (close_loop, delay_margin, statistics)
+from tail_buffet_ros.control_design.performance import close_loop, delay_margin, statistics
 from tail_buffet_ros.control_design.pipeline import control_problem
 from tail_buffet_ros.control_design.plant import Plant
-from tail_buffet_ros.control_design.synthesis import (design, lq_cost, lqr_gain, static_controller,
-                                                      suboptimal_gain, weights)
+from tail_buffet_ros.control_design.synthesis import (
+    design,
+    lq_cost,
+    lqr_gain,
+    static_controller,
+    suboptimal_gain,
+    weights,
+)
 from tail_buffet_ros.control_design.tuning import tune
-from tail_buffet_ros.simulation.integrate import (discrete_loop, discretize_controller,
-                                                  discretize_plant, loop_statistics, simulate,
-                                                  white_noise)
+from tail_buffet_ros.simulation.integrate import (
+    discrete_loop,
+    discretize_controller,
+    discretize_plant,
+    loop_statistics,
+    simulate,
+    white_noise,
+)
 
 from conftest import coarse_aero_config
 
@@ -35,7 +46,7 @@ def test_riccati_residual_and_eq60_projection(problem):
     np.testing.assert_allclose(F, np.linalg.solve(R, p.B_u.T @ P), rtol=1e-8, atol=1e-12)  # Eq. 61
     K = suboptimal_gain(p, RHO)
     C = p.C_y
-    np.testing.assert_allclose(K @ C @ C.T, F @ C.T, rtol=1e-9)                             # Eq. 60
+    np.testing.assert_allclose(K @ C @ C.T, F @ C.T, rtol=1e-9)  # Eq. 60
 
 
 def test_levine_athans_stationary_and_cost_ordering(problem):
@@ -57,7 +68,10 @@ def test_levine_athans_stationary_and_cost_ordering(problem):
 
 def test_lqg_between_open_loop_and_lqr(problem):
     p = problem.plant
-    rms = {name: statistics(close_loop(p, design(p, name, RHO))).rms_A for name in ("off", "lqg", "lqr")}
+    rms = {
+        name: statistics(close_loop(p, design(p, name, RHO))).rms_A
+        for name in ("off", "lqg", "lqr")
+    }
     assert rms["lqr"] < rms["lqg"] < rms["off"]
     assert rms["off"] == pytest.approx(problem.rms_open)
 
@@ -66,7 +80,7 @@ def test_tuning_meets_the_voltage_limit(problem):
     p = problem.plant
     tuned = tune(p, "lqr", 600.0, np.geomspace(1e-13, 1e-6, 15), 1e-8, problem.rms_open)
     assert tuned.feasible and 3 * tuned.stats.max_rms_V <= 600.0 * (1 + 1e-9)
-    assert 3 * tuned.stats.max_rms_V > 0.97 * 600.0        # pushed to the limit by the bisection
+    assert 3 * tuned.stats.max_rms_V > 0.97 * 600.0  # pushed to the limit by the bisection
     heavier = [pt for pt in tuned.curve if pt.stable and 3 * pt.max_rms_V > 600.0]
     assert heavier and all(pt.reduction > tuned.reduction for pt in heavier)
 
@@ -74,17 +88,29 @@ def test_tuning_meets_the_voltage_limit(problem):
 def _first_order_plant(a: float) -> Plant:
     """x' = -a x + u + w, y = x: G(s) = 1 / (s + a)."""
     one = np.ones((1, 1))
-    return Plant(A=-a * one, B_u=one, B_w=one, C_y=one, C_A=one, C_acc=one, D_acc=0 * one,
-                 n_modes=1, n_aero_states=1, n_buffet_states=0, freq_hz=np.array([1.0]))
+    return Plant(
+        A=-a * one,
+        B_u=one,
+        B_w=one,
+        C_y=one,
+        C_A=one,
+        C_acc=one,
+        D_acc=0 * one,
+        n_modes=1,
+        n_aero_states=1,
+        n_buffet_states=0,
+        freq_hz=np.array([1.0]),
+    )
 
 
 def test_delay_margin_of_a_first_order_loop_is_analytic():
     a, k = 2.0, 10.0
     plant = _first_order_plant(a)
-    w_c = np.sqrt(k ** 2 - a ** 2)
+    w_c = np.sqrt(k**2 - a**2)
     expected = (np.pi - np.arctan(w_c / a)) / w_c
-    tau = delay_margin(plant, static_controller("k", np.array([[k]])),
-                       omega=np.linspace(0.1, 50.0, 20001))
+    tau = delay_margin(
+        plant, static_controller("k", np.array([[k]])), omega=np.linspace(0.1, 50.0, 20001)
+    )
     assert tau == pytest.approx(expected, rel=1e-4)
     assert delay_margin(plant, static_controller("k", np.array([[0.5 * a]]))) == np.inf
 
@@ -99,7 +125,7 @@ def test_simulation_is_the_sampled_loop_and_approaches_lyapunov(problem):
     res = simulate(dp, dc, xi, delay_samples=1)
     s = np.zeros(loop.Phi.shape[0])
     z = []
-    for k in range(len(xi)):                          # the same loop, written as one recursion
+    for k in range(len(xi)):  # the same loop, written as one recursion
         z.append((loop.C_A @ s)[0])
         s = loop.Phi @ s + loop.L @ xi[k]
     np.testing.assert_allclose(res.z_A, z, rtol=1e-9, atol=1e-12 * np.abs(z).max())
@@ -118,18 +144,30 @@ def test_saturation_clips_every_applied_voltage(problem):
         simulate(dp, dc, white_noise(1, 10, dp.L.shape[1]), delay_samples=2)
 
 
-@pytest.mark.parametrize("name, rho, noise, delay, limit, superposable", [
-    ("sof", 1e-11, 1e-7, 0, 40.0, True), ("lqg", 3e-11, 1e-7, 1, 150.0, True),
-    ("lqg", 1e-11, 1e-8, 1, 40.0, False),  # linear loop unstable at 1 kHz with the delay: stepwise
-])
-def test_windowed_integrator_equals_the_reference_loop(problem, name, rho, noise, delay, limit,
-                                                       superposable):
+@pytest.mark.parametrize(
+    "name, rho, noise, delay, limit, superposable",
+    [
+        ("sof", 1e-11, 1e-7, 0, 40.0, True),
+        ("lqg", 3e-11, 1e-7, 1, 150.0, True),
+        (
+            "lqg",
+            1e-11,
+            1e-8,
+            1,
+            40.0,
+            False,
+        ),  # linear loop unstable at 1 kHz with the delay: stepwise
+    ],
+)
+def test_windowed_integrator_equals_the_reference_loop(
+    problem, name, rho, noise, delay, limit, superposable
+):
     from tail_buffet_ros.simulation.fast import WindowedLoop
 
     p = problem.plant
     ctrl = design(p, name, rho, sensor_noise=noise)
     dp, dc = discretize_plant(p, ctrl, 1e-3), discretize_controller(ctrl, 1e-3)
-    xi = white_noise(5, 5000, dp.L.shape[1])            # not a multiple of the window: padding
+    xi = white_noise(5, 5000, dp.L.shape[1])  # not a multiple of the window: padding
     ref = simulate(dp, dc, xi, voltage_limit=limit, delay_samples=delay)
     windowed = WindowedLoop(discrete_loop(dp, dc, delay), block=16)
     fast = windowed.run(xi, limit)
@@ -145,6 +183,7 @@ def test_tuned_design_is_cached(default_raw, problem, monkeypatch):
 
     cfg = coarse_aero_config(default_raw)
     first = pipeline.tuned_controller(cfg, problem, "sof")
+
     def no_tuning(*_, **__):
         raise AssertionError("the cached design was not reused")
 
@@ -172,10 +211,10 @@ def _loop_with_delay(p, K: np.ndarray, dt: float, d: int) -> np.ndarray:
     size = n + d * m
     Phi = np.zeros((size, size))
     Phi[:n, :n] = dp.Phi
-    Phi[:n, n + (d - 1) * m:] = dp.Gamma                      # oldest command drives the plant
-    Phi[n:n + m, :n] = -K @ p.C_y                             # newest command
+    Phi[:n, n + (d - 1) * m :] = dp.Gamma  # oldest command drives the plant
+    Phi[n : n + m, :n] = -K @ p.C_y  # newest command
     for i in range(1, d):
-        Phi[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+        Phi[n + i * m : n + (i + 1) * m, n + (i - 1) * m : n + i * m] = np.eye(m)
     return Phi
 
 
@@ -185,9 +224,11 @@ def test_delay_margin_matches_the_sampled_loop_with_delayed_commands(problem):
     ctrl = design(p, "sof", 1e-11)
     tau = delay_margin(p, ctrl)
     dt = 5e-4
-    stable = [np.max(np.abs(np.linalg.eigvals(_loop_with_delay(p, ctrl.K, dt, d)))) < 1
-              for d in range(1, int(tau / dt) + 4)]
-    d_max = stable.index(False)          # first unstable delay in samples (1-based list offset)
+    stable = [
+        np.max(np.abs(np.linalg.eigvals(_loop_with_delay(p, ctrl.K, dt, d)))) < 1
+        for d in range(1, int(tau / dt) + 4)
+    ]
+    d_max = stable.index(False)  # first unstable delay in samples (1-based list offset)
     assert abs(d_max * dt - tau) <= 1.5 * dt
 
 

@@ -32,10 +32,10 @@ def test_default_fit_and_flutter(model):
 def test_default_lift_slope_near_datcom(model):
     """DATCOM / Helmbold-Diederich for the mirrored fin (A = 2 b^2 / S, half-chord sweep)."""
     g = model.config.geometry
-    A = 2 * g.span ** 2 / g.area
+    A = 2 * g.span**2 / g.area
     x_half = lambda y: g.x_leading_edge(y) + 0.5 * g.chord(y)  # noqa: E731
     tan_half = (x_half(g.span) - x_half(0.0)) / g.span
-    datcom = 2 * np.pi * A / (2 + np.sqrt(A ** 2 * (1 + tan_half ** 2) + 4))
+    datcom = 2 * np.pi * A / (2 + np.sqrt(A**2 * (1 + tan_half**2) + 4))
     assert lift_curve_slope(fin_grid(model.config), 0.0) == pytest.approx(datcom, rel=0.03)
 
 
@@ -47,10 +47,16 @@ def test_default_panel_grid_is_converged_at_k_max():
 
     cfg = load_config()
     p = cfg.aero.panels
-    fine_cfg = dataclasses.replace(cfg, aero=dataclasses.replace(
-        cfg.aero, panels=dataclasses.replace(p, n_chord=24, n_span=18),
-        reduced_frequencies=dataclasses.replace(cfg.aero.reduced_frequencies, k_min=4.0, k_max=4.5,
-                                                n=2)))
+    fine_cfg = dataclasses.replace(
+        cfg,
+        aero=dataclasses.replace(
+            cfg.aero,
+            panels=dataclasses.replace(p, n_chord=24, n_span=18),
+            reduced_frequencies=dataclasses.replace(
+                cfg.aero.reduced_frequencies, k_min=4.0, k_max=4.5, n=2
+            ),
+        ),
+    )
     base_cfg = dataclasses.replace(fine_cfg, aero=dataclasses.replace(fine_cfg.aero, panels=p))
     structure = Structure.from_config(cfg)
     base = gaf_table(base_cfg, structure, 6).Q[0]

@@ -11,7 +11,11 @@ import json
 import pytest
 
 from tail_buffet_ros.cli.main import main
-from tail_buffet_ros.control_design.pipeline import control_problem, spillover_check, tuned_controller
+from tail_buffet_ros.control_design.pipeline import (
+    control_problem,
+    spillover_check,
+    tuned_controller,
+)
 from tail_buffet_ros.io.config import load_config
 
 pytestmark = pytest.mark.slow
@@ -21,13 +25,19 @@ pytestmark = pytest.mark.slow
 def designs():
     cfg = load_config()
     problem = control_problem(cfg)
-    return cfg, problem, {n: tuned_controller(cfg, problem, n) for n in ("suboptimal", "sof", "lqg", "lqr")}
+    return (
+        cfg,
+        problem,
+        {n: tuned_controller(cfg, problem, n) for n in ("suboptimal", "sof", "lqg", "lqr")},
+    )
 
 
 def test_all_designs_meet_the_voltage_limit_and_order(designs):
     cfg, _, t = designs
     for tuned in t.values():
-        assert tuned.feasible and 3 * tuned.stats.max_rms_V <= cfg.control.voltage_limit * (1 + 1e-9)
+        assert tuned.feasible and 3 * tuned.stats.max_rms_V <= cfg.control.voltage_limit * (
+            1 + 1e-9
+        )
     assert t["lqr"].reduction >= t["lqg"].reduction >= t["sof"].reduction
     assert t["sof"].reduction >= t["suboptimal"].reduction - 1e-3
 

@@ -31,8 +31,9 @@ def test_default_model_summary(tmp_path, capsys):
 def test_default_patches_capacitance_and_coupling(structure):
     fe, cfg = structure.fe, structure.config
     eps33 = piezo_stress_form(cfg.piezo).eps_S[2, 2]
-    np.testing.assert_allclose(fe.capacitance_blocked, eps33 * fe.patch_area / cfg.piezo.thickness,
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        fe.capacitance_blocked, eps33 * fe.patch_area / cfg.piezo.thickness, rtol=1e-9
+    )
     n = len(fe.freq_open_hz)
     assert np.all(fe.freq_open_hz > fe.freq_hz[:n])
     # Patches cover about three quarters of the local chord over the root region.

@@ -21,7 +21,7 @@ from tail_buffet_ros.aero.gaf import lift_curve_slope
 from tail_buffet_ros.aero.panels import planform_grid
 from tail_buffet_ros.io.config import Geometry
 
-B = 0.5          # half chord of the unit-chord wing
+B = 0.5  # half chord of the unit-chord wing
 SEMISPAN = 20.0  # mirrored at the root: aspect ratio 40
 K_VALUES = np.array([0.1, 0.5, 1.0])
 
@@ -37,12 +37,16 @@ def theodorsen_coefficients(k: float) -> dict[str, complex]:
 
     CL = L / (q 2b), CM = M / (rho U^2 b^2) = M / (2 q b^2) (nose-up positive):
     plunge z = h:  CL = (pi k^2 - 2 pi i k C) h / b,  CM = -pi i k C h / b
-    pitch alpha:   CL = 2 pi C + i pi k (1 + C),      CM = pi (k^2 / 8 - i k / 2) + pi C (1 + i k / 2)
+    pitch alpha:   CL = 2 pi C + i pi k (1 + C),
+                   CM = pi (k^2 / 8 - i k / 2) + pi C (1 + i k / 2)
     """
     C = theodorsen(k)
-    return {"plunge_L": (np.pi * k ** 2 - 2j * np.pi * k * C) / B, "plunge_M": -1j * np.pi * k * C / B,
-            "pitch_L": 2 * np.pi * C + 1j * np.pi * k * (1 + C),
-            "pitch_M": np.pi * (k ** 2 / 8 - 0.5j * k) + np.pi * C * (1 + 0.5j * k)}
+    return {
+        "plunge_L": (np.pi * k**2 - 2j * np.pi * k * C) / B,
+        "plunge_M": -1j * np.pi * k * C / B,
+        "pitch_L": 2 * np.pi * C + 1j * np.pi * k * (1 + C),
+        "pitch_M": np.pi * (k**2 / 8 - 0.5j * k) + np.pi * C * (1 + 0.5j * k),
+    }
 
 
 def strip_errors(n_chord: int) -> dict[str, np.ndarray]:
@@ -56,21 +60,25 @@ def strip_errors(n_chord: int) -> dict[str, np.ndarray]:
         stations.append(stations[-1] + width)
         width *= 1.25
     stations[-1] = SEMISPAN
-    geo = Geometry(root_chord=2 * B, tip_chord=2 * B, span=SEMISPAN, sweep_le_deg=0.0, thickness=0.01)
+    geo = Geometry(
+        root_chord=2 * B, tip_chord=2 * B, span=SEMISPAN, sweep_le_deg=0.0, thickness=0.01
+    )
     grid = planform_grid(geo, n_chord, len(stations) - 1, True, np.array(stations))
     Q = pressure_influence(grid, 0.0, K_VALUES, B, use_cache=False)
     n = grid.n_real
     x_ctrl, x_force, area = grid.control_points[:n, 0], grid.force_points[:n, 0], grid.areas[:n]
     strip, dy, x_mid = np.arange(n_chord), stations[1], B
     errors = {key: [] for key in ("plunge_L", "plunge_M", "pitch_L", "pitch_M")}
-    for l, k in enumerate(K_VALUES):
+    for m, k in enumerate(K_VALUES):
         ref = theodorsen_coefficients(k)
         # w/U = -(dz/dx + i (k/b) z): plunge z = 1; pitch z = -(x - x_mid)
-        for name, w in (("plunge", -1j * (k / B) * np.ones(n)),
-                        ("pitch", 1.0 + 1j * (k / B) * (x_ctrl - x_mid))):
-            dcp = (Q[l] @ w)[strip] * area[strip]
+        for name, w in (
+            ("plunge", -1j * (k / B) * np.ones(n)),
+            ("pitch", 1.0 + 1j * (k / B) * (x_ctrl - x_mid)),
+        ):
+            dcp = (Q[m] @ w)[strip] * area[strip]
             CL = dcp.sum() / dy / (2 * B)
-            CM = (dcp * (x_mid - x_force[strip])).sum() / dy / (2 * B ** 2)
+            CM = (dcp * (x_mid - x_force[strip])).sum() / dy / (2 * B**2)
             errors[f"{name}_L"].append(abs(CL / ref[f"{name}_L"] - 1))
             errors[f"{name}_M"].append(abs(CM / ref[f"{name}_M"] - 1))
     return {key: np.array(v) for key, v in errors.items()}
@@ -111,7 +119,7 @@ def test_rectangular_ar2_lift_slope_matches_lifting_surface_theory():
 
 
 def test_mirrored_grid_equals_explicit_full_wing():
-    """The reflection plane (image panels) gives the same fin pressures as modelling both halves."""
+    """The reflection plane (image panels) gives the fin pressures of modelling both halves."""
     half = Geometry(root_chord=0.5, tip_chord=0.5, span=0.5, sweep_le_deg=0.0, thickness=0.003)
     mirrored = planform_grid(half, 4, 5, True)
     k = np.array([0.3])
@@ -123,5 +131,6 @@ def test_mirrored_grid_equals_explicit_full_wing():
     both = dataclasses.replace(full, corners=mirrored.corners, n_real=mirrored.n)
     Q_full = pressure_influence(both, 0.0, k, 0.25, use_cache=False)[0]
     w = np.random.default_rng(0).normal(size=mirrored.n_real)
-    np.testing.assert_allclose(Q_sym @ w, (Q_full @ np.concatenate([w, w]))[:mirrored.n_real],
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        Q_sym @ w, (Q_full @ np.concatenate([w, w]))[: mirrored.n_real], rtol=1e-10
+    )

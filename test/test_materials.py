@@ -1,4 +1,4 @@
-"""Constitutive data: Eq. (5) against a published piezoceramic table, Voigt orders, tensor forms."""
+"""Constitutive data: Eq. (5) against a published piezoceramic table, Voigt orders, tensors."""
 
 from __future__ import annotations
 
@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.io.config import load_config
-from tail_buffet_ros.structure.materials import (PiezoStrain, coupling_tensor, isotropic_stiffness,
-                                                 piezo_stress_form, stiffness_tensor,
-                                                 strain_to_stress, stress_to_strain, VOIGT)
+from tail_buffet_ros.structure.materials import (
+    PiezoStrain,
+    coupling_tensor,
+    isotropic_stiffness,
+    piezo_stress_form,
+    stiffness_tensor,
+    strain_to_stress,
+    stress_to_strain,
+    VOIGT,
+)
 
 EPS0 = 8.854187817e-12
 
@@ -78,7 +85,9 @@ def test_tensor_forms_match_voigt_products():
     c = isotropic_stiffness(70e9, 0.3) + np.diag(rng.uniform(1e9, 2e9, 6))
     eps = rng.normal(size=(3, 3))
     eps = eps + eps.T
-    voigt = np.array([eps[0, 0], eps[1, 1], eps[2, 2], 2 * eps[1, 2], 2 * eps[0, 2], 2 * eps[0, 1]])
+    voigt = np.array(
+        [eps[0, 0], eps[1, 1], eps[2, 2], 2 * eps[1, 2], 2 * eps[0, 2], 2 * eps[0, 1]]
+    )
     sigma = np.einsum("aibj,bj->ai", stiffness_tensor(c), eps)
     pairs = [(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)]
     assert [VOIGT[a, i] for a, i in pairs] == list(range(6))
@@ -86,5 +95,8 @@ def test_tensor_forms_match_voigt_products():
     e = piezo_stress_form(load_config().piezo).e
     field = rng.normal(size=3)
     stress = np.einsum("kai,k->ai", coupling_tensor(e), field)
-    np.testing.assert_allclose([stress[0, 0], stress[2, 2], stress[1, 2], stress[0, 2]],
-                               (e @ field)[[0, 2, 3, 4]], rtol=1e-12)
+    np.testing.assert_allclose(
+        [stress[0, 0], stress[2, 2], stress[1, 2], stress[0, 2]],
+        (e @ field)[[0, 2, 3, 4]],
+        rtol=1e-12,
+    )

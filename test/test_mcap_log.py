@@ -33,13 +33,13 @@ def test_written_file_reads_back_with_mcap_ros2(tmp_path):
         msg = sensors_message(names, np.full(4, 0.01 * k), 1e-3 * k)
         log.write("/tail/sensors", serialize_message(msg), log_time_ns=k * 1_000_000)
     log.close()
-    log.close()                                   # idempotent
+    log.close()  # idempotent
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert summary.statistics.message_count == 50
         decoded = [m for _, _, _, m in reader.iter_decoded_messages(topics=["/tail/sensors"])]
     assert len(decoded) == 50
-    np.testing.assert_allclose(read_sensors(decoded[7], names), 0.07)   # the nodes' own reader
+    np.testing.assert_allclose(read_sensors(decoded[7], names), 0.07)  # the nodes' own reader
     assert decoded[7].header.stamp.nanosec == 7_000_000
     assert log.counts == {"/tail/sensors": 50}

@@ -19,12 +19,13 @@ def test_point_evaluator_reproduces_quadratic_field_and_its_slope(default_raw):
     mesh = build_mesh(cfg).mesh
     ev = PointEvaluator(mesh.p, mesh.t)
     x, y, _ = ev.dof_locations
-    field = 1.0 + 2.0 * x - 3.0 * y + 4.0 * x ** 2 - 5.0 * x * y + 6.0 * y ** 2
+    field = 1.0 + 2.0 * x - 3.0 * y + 4.0 * x**2 - 5.0 * x * y + 6.0 * y**2
     pts = np.array([[0.0, 0.0], [0.3, 0.2], [0.1234, 0.0567], [0.29, 0.11]])
     val, dx = ev.operators(pts)
     px, py = pts.T
-    np.testing.assert_allclose(val @ field, 1 + 2 * px - 3 * py + 4 * px ** 2 - 5 * px * py + 6 * py ** 2,
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        val @ field, 1 + 2 * px - 3 * py + 4 * px**2 - 5 * px * py + 6 * py**2, rtol=1e-10
+    )
     np.testing.assert_allclose(dx @ field, 2 + 8 * px - 5 * py, rtol=1e-10)
     with pytest.raises(DimensionError, match=r"points must be an \(n, 2\) array"):
         ev.operators(np.zeros(3))
@@ -50,9 +51,17 @@ def test_grid_includes_breakpoints_and_element_count():
 
 @pytest.fixture(scope="module")
 def strip_structure(default_raw):
-    cfg = plate_config(default_raw, chord=0.05, span=0.3, thickness=0.003, n_chord=3, n_span=24,
-                       patches=[{"name": "P", "chord_start": 0.1, "chord_end": 0.9, "y_start": 0.0,
-                                 "y_end": 0.1}])
+    cfg = plate_config(
+        default_raw,
+        chord=0.05,
+        span=0.3,
+        thickness=0.003,
+        n_chord=3,
+        n_span=24,
+        patches=[
+            {"name": "P", "chord_start": 0.1, "chord_end": 0.9, "y_start": 0.0, "y_end": 0.1}
+        ],
+    )
     return Structure(cfg, solve_fe_model(cfg))
 
 
@@ -60,7 +69,7 @@ def test_modal_model_matrices(strip_structure):
     mm = strip_structure.modal_model()
     n = strip_structure.config.modal.n_modes
     assert mm.M.shape == (n, n) and mm.B_piezo.shape == (n, 1)
-    np.testing.assert_allclose(mm.K, np.diag(mm.omega ** 2))
+    np.testing.assert_allclose(mm.K, np.diag(mm.omega**2))
     a, b = mm.rayleigh
     np.testing.assert_allclose(mm.C, a * np.eye(n) + b * mm.K)
     w, _ = strip_structure.mode_shapes_at(np.array([[0.05, 0.3]]))
@@ -70,7 +79,7 @@ def test_modal_model_matrices(strip_structure):
 
 
 def test_modal_piezo_load_is_modal_work_of_the_static_response(strip_structure):
-    """Phi^T B_V (Eq. 17) against the static solution: q_static = -Omega^-2 B_piezo V for all modes.
+    """Phi^T B_V (Eq. 17) against the static solution: q_static = -Omega^-2 B_piezo V, all modes.
 
     With every mode, the static tip deflection from the modes converges to the FE static one.
     """

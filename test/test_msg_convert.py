@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.nodes import ros_env
-from tail_buffet_ros.nodes.msg_convert import (MessageRejected, read_sensors, read_voltages,
-                                               sensors_message, stamp_of, voltages_message)
+from tail_buffet_ros.nodes.msg_convert import (
+    MessageRejected,
+    read_sensors,
+    read_voltages,
+    sensors_message,
+    stamp_of,
+    voltages_message,
+)
 
 SENSORS = ["s1", "s2", "s3", "s4"]
 PATCHES = [f"P{i}" for i in range(1, 10)]
@@ -18,8 +24,12 @@ PATCHES = [f"P{i}" for i in range(1, 10)]
 def test_environment_keeps_discovery_on_loopback_unless_set():
     env = ros_env.prepare_environment({})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert ros_env.prepare_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})[
-        "ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert (
+        ros_env.prepare_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})[
+            "ROS_AUTOMATIC_DISCOVERY_RANGE"
+        ]
+        == "SUBNET"
+    )
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"]  # set by importing msg_convert
 
 
@@ -32,13 +42,16 @@ def test_round_trips_and_stamps():
     np.testing.assert_array_equal(read_voltages(cmd, PATCHES), np.linspace(-600, 600, 9))
 
 
-@pytest.mark.parametrize("values, names, match", [
-    ([0.1, 0.2, 0.3], SENSORS, "velocity has 3 values; expected 4"),
-    ([0.1, np.nan, 0.3, 0.4], SENSORS, "NaN or infinite"),
-    ([0.1, np.inf, 0.3, 0.4], SENSORS, "NaN or infinite"),
-    ([0.1, 1e6, 0.3, 0.4], SENSORS, r"beyond the plausible range \+-100 m/s"),
-    ([0.1, 0.2, 0.3, 0.4], ["s1", "s2", "s4", "s3"], "channels"),
-])
+@pytest.mark.parametrize(
+    "values, names, match",
+    [
+        ([0.1, 0.2, 0.3], SENSORS, "velocity has 3 values; expected 4"),
+        ([0.1, np.nan, 0.3, 0.4], SENSORS, "NaN or infinite"),
+        ([0.1, np.inf, 0.3, 0.4], SENSORS, "NaN or infinite"),
+        ([0.1, 1e6, 0.3, 0.4], SENSORS, r"beyond the plausible range \+-100 m/s"),
+        ([0.1, 0.2, 0.3, 0.4], ["s1", "s2", "s4", "s3"], "channels"),
+    ],
+)
 def test_malformed_sensor_samples_are_rejected(values, names, match):
     msg = sensors_message(names, np.array(values), 0.0)
     with pytest.raises(MessageRejected, match=match):

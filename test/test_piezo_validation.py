@@ -19,9 +19,18 @@ L, B, H, E_HOST, NU = 0.2, 0.02, 0.003, 40e9, 0.33
 
 
 def strip_config(raw: dict, n_span: int = 40):
-    return plate_config(raw, chord=B, span=L, thickness=H, n_chord=2, n_span=n_span, E=E_HOST, nu=NU,
-                        rho=2765.0, patches=[{"name": "P", "chord_start": 0.0, "chord_end": 1.0,
-                                              "y_start": 0.0, "y_end": L}])
+    return plate_config(
+        raw,
+        chord=B,
+        span=L,
+        thickness=H,
+        n_chord=2,
+        n_span=n_span,
+        E=E_HOST,
+        nu=NU,
+        rho=2765.0,
+        patches=[{"name": "P", "chord_start": 0.0, "chord_end": 1.0, "y_start": 0.0, "y_end": L}],
+    )
 
 
 def composite_beam_tip_deflection(cfg, volts: float) -> float:
@@ -35,12 +44,12 @@ def composite_beam_tip_deflection(cfg, volts: float) -> float:
     E_p, free_strain = 1 / m.s_E[0, 0], m.d[0, 2] * (-volts / tp)
     layers = [(E_HOST, -H / 2, H / 2), (E_p, H / 2, H / 2 + tp)]
     A = sum(E * (z1 - z0) for E, z0, z1 in layers)
-    S = sum(E * (z1 ** 2 - z0 ** 2) / 2 for E, z0, z1 in layers)
-    D = sum(E * (z1 ** 3 - z0 ** 3) / 3 for E, z0, z1 in layers)
+    S = sum(E * (z1**2 - z0**2) / 2 for E, z0, z1 in layers)
+    D = sum(E * (z1**3 - z0**3) / 3 for E, z0, z1 in layers)
     N_p = E_p * free_strain * tp
     M_p = E_p * free_strain * ((H / 2 + tp) ** 2 - (H / 2) ** 2) / 2
     _, chi = np.linalg.solve([[A, S], [S, D]], [N_p, M_p])
-    return -chi * L ** 2 / 2
+    return -chi * L**2 / 2
 
 
 def test_strip_tip_deflection_matches_composite_beam_theory(default_raw):
@@ -65,8 +74,13 @@ def test_blocked_capacitance_is_eps33_area_over_thickness(default_raw):
 
 @pytest.fixture(scope="module")
 def coarse_system(default_raw):
-    cfg = parse_config(raw_with(default_raw, mesh={"n_chord": 12, "n_span": 12},
-                                modal={"n_modes": 4, "n_modes_computed": 6}))
+    cfg = parse_config(
+        raw_with(
+            default_raw,
+            mesh={"n_chord": 12, "n_span": 12},
+            modal={"n_modes": 4, "n_modes_computed": 6},
+        )
+    )
     tm = build_mesh(cfg)
     return cfg, build_electrode_system(assemble(cfg, tm), tm)
 
@@ -75,7 +89,9 @@ def test_modes_are_mass_normalised_and_stiffness_diagonal(coarse_system):
     _, system = coarse_system
     omega, phi = lowest_modes(system.K, system.M, 6, factorize(system.K))
     np.testing.assert_allclose(phi.T @ system.M @ phi, np.eye(6), atol=1e-9)
-    np.testing.assert_allclose(phi.T @ system.K @ phi, np.diag(omega ** 2), atol=1e-6 * omega[-1] ** 2)
+    np.testing.assert_allclose(
+        phi.T @ system.K @ phi, np.diag(omega**2), atol=1e-6 * omega[-1] ** 2
+    )
     assert np.all(np.diff(omega) > 0)
 
 
@@ -84,10 +100,19 @@ def test_open_circuit_frequencies_above_short_circuit(coarse_system, default_raw
     fe = solve_fe_model(cfg)
     n = len(fe.freq_open_hz)
     assert np.all(fe.freq_open_hz > fe.freq_hz[:n])
-    assert np.all(fe.freq_open_hz < 1.05 * fe.freq_hz[:n])  # PZT coupling stiffens by a few percent
-    bare = solve_fe_model(parse_config(raw_with(default_raw, mesh={"n_chord": 12, "n_span": 12},
-                                                patches=[], modal={"n_modes": 4,
-                                                                   "n_modes_computed": 6})))
+    assert np.all(
+        fe.freq_open_hz < 1.05 * fe.freq_hz[:n]
+    )  # PZT coupling stiffens by a few percent
+    bare = solve_fe_model(
+        parse_config(
+            raw_with(
+                default_raw,
+                mesh={"n_chord": 12, "n_span": 12},
+                patches=[],
+                modal={"n_modes": 4, "n_modes_computed": 6},
+            )
+        )
+    )
     assert fe.freq_open_hz.size and bare.freq_open_hz.size == 0
 
 

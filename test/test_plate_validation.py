@@ -20,8 +20,8 @@ A, H, E, NU, RHO = 0.28, 0.002, 70e9, 0.3, 2700.0
 
 def frequency_parameters(raw: dict, n: int) -> np.ndarray:
     cfg = plate_config(raw, chord=A, span=A, thickness=H, n_chord=n, n_span=n, E=E, nu=NU, rho=RHO)
-    D = E * H ** 3 / (12 * (1 - NU ** 2))
-    return 2 * np.pi * solve_fe_model(cfg).freq_hz[:5] * A ** 2 * np.sqrt(RHO * H / D)
+    D = E * H**3 / (12 * (1 - NU**2))
+    return 2 * np.pi * solve_fe_model(cfg).freq_hz[:5] * A**2 * np.sqrt(RHO * H / D)
 
 
 def test_square_cantilever_at_default_mesh_density_matches_kirchhoff(default_raw):
@@ -37,5 +37,5 @@ def test_mesh_convergence_towards_kirchhoff(default_raw):
     steps = [np.abs(lams[1] - lams[0]), np.abs(lams[2] - lams[1])]
     assert np.all(steps[1] < steps[0] / 2)  # halving h more than halves the change: converging
     assert np.max(errors[2]) < 0.005
-    # 8-node hexahedra would lock: the quadratic element is within 1.5 % already at 8 x 8 on mode 1.
+    # 8-node hexahedra would lock: the quadratic element is within 1.5 % at 8 x 8 on mode 1.
     assert errors[1][0] == pytest.approx(0.0, abs=0.015)

@@ -7,8 +7,14 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.aero.gaf import GAFTable, gaf_table
-from tail_buffet_ros.aero.rfa import (RationalApproximation, entry_weights, fit_minimum_state,
-                                      fit_rfa, fit_roger, weighted_error)
+from tail_buffet_ros.aero.rfa import (
+    RationalApproximation,
+    entry_weights,
+    fit_minimum_state,
+    fit_rfa,
+    fit_roger,
+    weighted_error,
+)
 from tail_buffet_ros.structure.modal import Structure
 
 from conftest import coarse_aero_config
@@ -25,8 +31,9 @@ def _known(method: str, n: int, roots: np.ndarray, seed: int = 3) -> RationalApp
     else:
         D = rng.normal(size=(n, m))
         E, R = np.vstack([np.eye(n)] * len(roots)), -np.repeat(roots, n)
-    return RationalApproximation(method=method, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R,
-                                 n_lag=len(roots), rel_error=0.0)
+    return RationalApproximation(
+        method=method, A0=A0, A1=A1, A2=A2, D=D, E=E, R=R, n_lag=len(roots), rel_error=0.0
+    )
 
 
 @pytest.mark.parametrize("method", ["minimum_state", "roger"])
@@ -38,8 +45,12 @@ def test_fit_recovers_a_rational_function_of_its_own_form(method):
     np.testing.assert_allclose(np.sort(-fit.R), np.sort(-truth.R), rtol=1e-4)
     np.testing.assert_allclose(fit.A0, truth.A0)  # match_k0: exact at k = 0
     dense = np.linspace(0.01, 4.0, 50)
-    assert weighted_error(fit.evaluate(dense), truth.evaluate(dense),
-                          entry_weights(truth.evaluate(K))) < 1e-5
+    assert (
+        weighted_error(
+            fit.evaluate(dense), truth.evaluate(dense), entry_weights(truth.evaluate(K))
+        )
+        < 1e-5
+    )
 
 
 def test_free_A0_fit_also_reproduces_k0():
@@ -64,12 +75,12 @@ def dlm_table(default_raw):
 def test_minimum_state_needs_fewer_states_than_roger(dlm_table):
     """Published comparisons: similar error with about a third of Roger's lag states."""
     n = dlm_table.n_modes
-    roger = fit_roger(dlm_table, 2)                       # 2 n states
-    ms = fit_minimum_state(dlm_table, (2 * n) // 2)       # n states: half of Roger's
+    roger = fit_roger(dlm_table, 2)  # 2 n states
+    ms = fit_minimum_state(dlm_table, (2 * n) // 2)  # n states: half of Roger's
     assert roger.n_states == 2 * n and ms.n_states == n
     assert ms.rel_error <= roger.rel_error
     errors = [fit_minimum_state(dlm_table, m).rel_error for m in (1, 2, 4)]
-    assert errors[0] > errors[1] > errors[2]              # more lag states, better fit
+    assert errors[0] > errors[1] > errors[2]  # more lag states, better fit
     assert errors[2] < 0.03
 
 

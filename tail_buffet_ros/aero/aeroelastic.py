@@ -1,11 +1,11 @@
 """Open-loop aeroelastic state space (Eqs. 23-30), stability sweep, flutter, divergence, p-k.
 
-    X_a = [q, q', q_a],   X_a' = A_a X_a + B_a V_con + D_a F_bs                          (Eq. 27)
+X_a = [q, q', q_a],   X_a' = A_a X_a + B_a V_con + D_a F_bs                          (Eq. 27)
 
-    M_bar = M - q_d (b_R/V)^2 A2,  C_bar = C - q_d (b_R/V) A1,  K_bar = K - q_d A0      (Eqs. 24-25)
-    A_a = [[0, I, 0], [-M_bar^-1 K_bar, -M_bar^-1 C_bar, q_d M_bar^-1 D],
-           [0, E, (V/b_R) R]]                                                          (Eq. 28)
-    B_a = [0; -M_bar^-1 B_piezo; 0],  D_a = [0; M_bar^-1; 0]                           (Eq. 29)
+M_bar = M - q_d (b_R/V)^2 A2,  C_bar = C - q_d (b_R/V) A1,  K_bar = K - q_d A0      (Eqs. 24-25)
+A_a = [[0, I, 0], [-M_bar^-1 K_bar, -M_bar^-1 C_bar, q_d M_bar^-1 D],
+       [0, E, (V/b_R) R]]                                                          (Eq. 28)
+B_a = [0; -M_bar^-1 B_piezo; 0],  D_a = [0; M_bar^-1; 0]                           (Eq. 29)
 """
 
 from __future__ import annotations
@@ -47,36 +47,50 @@ class AeroelasticSystem:
         return np.linalg.eigvals(self.A)
 
 
-def aeroelastic_state_space(modal: ModalModel, rfa: RationalApproximation, airspeed: float,
-                            air_density: float, b_ref: float) -> AeroelasticSystem:
+def aeroelastic_state_space(
+    modal: ModalModel,
+    rfa: RationalApproximation,
+    airspeed: float,
+    air_density: float,
+    b_ref: float,
+) -> AeroelasticSystem:
     """Assemble Eqs. (23)-(30) for the modal model and a rational approximation at ``airspeed``."""
     n, m = modal.n_modes, rfa.n_states
     if rfa.A0.shape != (n, n):
         raise ValueError(f"RFA has {rfa.A0.shape[0]} modes, the modal model {n}")
     V = float(airspeed)
-    q = 0.5 * air_density * V ** 2
+    q = 0.5 * air_density * V**2
     tau = b_ref / V
-    M_bar = modal.M - q * tau ** 2 * rfa.A2                       # Eq. (24)
+    M_bar = modal.M - q * tau**2 * rfa.A2  # Eq. (24)
     C_bar = modal.C - q * tau * rfa.A1
-    K_bar = modal.K - q * rfa.A0                                  # Eq. (25)
+    K_bar = modal.K - q * rfa.A0  # Eq. (25)
     Minv = np.linalg.inv(M_bar)
     A = np.zeros((2 * n + m, 2 * n + m))
-    A[:n, n:2 * n] = np.eye(n)
-    A[n:2 * n, :n] = -Minv @ K_bar
-    A[n:2 * n, n:2 * n] = -Minv @ C_bar
-    A[n:2 * n, 2 * n:] = q * Minv @ rfa.D
-    A[2 * n:, n:2 * n] = rfa.E                                    # Eq. (26)
-    A[2 * n:, 2 * n:] = np.diag(rfa.R) / tau
+    A[:n, n : 2 * n] = np.eye(n)
+    A[n : 2 * n, :n] = -Minv @ K_bar
+    A[n : 2 * n, n : 2 * n] = -Minv @ C_bar
+    A[n : 2 * n, 2 * n :] = q * Minv @ rfa.D
+    A[2 * n :, n : 2 * n] = rfa.E  # Eq. (26)
+    A[2 * n :, 2 * n :] = np.diag(rfa.R) / tau
     B_V = np.zeros((2 * n + m, modal.B_piezo.shape[1]))
-    B_V[n:2 * n] = -Minv @ modal.B_piezo
+    B_V[n : 2 * n] = -Minv @ modal.B_piezo
     B_F = np.zeros((2 * n + m, n))
-    B_F[n:2 * n] = Minv
+    B_F[n : 2 * n] = Minv
     C_sensor = np.zeros((modal.C_sensor.shape[0], 2 * n + m))
-    C_sensor[:, n:2 * n] = modal.C_sensor
+    C_sensor[:, n : 2 * n] = modal.C_sensor
     C_monitor = np.zeros((1, 2 * n + m))
     C_monitor[:, :n] = modal.C_monitor
-    return AeroelasticSystem(A=A, B_V=B_V, B_F=B_F, C_sensor=C_sensor, C_monitor=C_monitor,
-                             airspeed=V, q_dyn=q, n_modes=n, n_lag_states=m)
+    return AeroelasticSystem(
+        A=A,
+        B_V=B_V,
+        B_F=B_F,
+        C_sensor=C_sensor,
+        C_monitor=C_monitor,
+        airspeed=V,
+        q_dyn=q,
+        n_modes=n,
+        n_lag_states=m,
+    )
 
 
 @dataclass(frozen=True)
@@ -84,7 +98,7 @@ class StabilitySweep:
     """Eigenvalues of A_a over airspeed and the first instabilities found in the sweep."""
 
     speeds: np.ndarray
-    eigenvalues: np.ndarray          # (n_speeds, 2n + m) complex
+    eigenvalues: np.ndarray  # (n_speeds, 2n + m) complex
     flutter_speed: float | None
     flutter_frequency_hz: float | None
     divergence_speed: float | None
@@ -96,15 +110,22 @@ def _unstable(modal, rfa, V, rho, b_ref) -> tuple[bool, complex | None]:
     return bool(worst.real > 0.0), worst
 
 
-def stability_sweep(modal: ModalModel, rfa: RationalApproximation, air_density: float, b_ref: float,
-                    speeds: np.ndarray, tol: float = 1e-3) -> StabilitySweep:
+def stability_sweep(
+    modal: ModalModel,
+    rfa: RationalApproximation,
+    air_density: float,
+    b_ref: float,
+    speeds: np.ndarray,
+    tol: float = 1e-3,
+) -> StabilitySweep:
     """Root locus over ``speeds``; the first crossing of Re(lambda) = 0 is refined by bisection.
 
     A crossing eigenvalue with |Im| below 1e-3 of the retained natural frequencies is a
     divergence (static), otherwise flutter.
     """
-    eig = np.array([aeroelastic_state_space(modal, rfa, V, air_density, b_ref).eigenvalues
-                    for V in speeds])
+    eig = np.array(
+        [aeroelastic_state_space(modal, rfa, V, air_density, b_ref).eigenvalues for V in speeds]
+    )
     unstable = np.max(eig.real, axis=1) > 0.0
     flutter = divergence = freq = None
     if unstable.any():
@@ -120,29 +141,44 @@ def stability_sweep(modal: ModalModel, rfa: RationalApproximation, air_density: 
             divergence = hi
         else:
             flutter, freq = hi, abs(worst.imag) / (2 * np.pi)
-    return StabilitySweep(speeds=np.asarray(speeds), eigenvalues=eig, flutter_speed=flutter,
-                          flutter_frequency_hz=freq, divergence_speed=divergence)
+    return StabilitySweep(
+        speeds=np.asarray(speeds),
+        eigenvalues=eig,
+        flutter_speed=flutter,
+        flutter_frequency_hz=freq,
+        divergence_speed=divergence,
+    )
 
 
 def divergence_speed(modal: ModalModel, Q0: np.ndarray, air_density: float) -> float | None:
     """Static divergence from K x = q A0 x: the smallest positive real q, as a speed (m/s)."""
-    q = np.linalg.eigvals(np.linalg.solve(Q0, modal.K)) if np.linalg.cond(Q0) < 1e12 else np.array([])
+    q = (
+        np.linalg.eigvals(np.linalg.solve(Q0, modal.K))
+        if np.linalg.cond(Q0) < 1e12
+        else np.array([])
+    )
     q = q[(np.abs(q.imag) < 1e-9 * np.abs(q)) & (q.real > 0)].real
     return float(np.sqrt(2 * q.min() / air_density)) if q.size else None
 
 
 @dataclass(frozen=True)
 class PKResult:
-    """p-k solution: per airspeed and mode, the eigenvalue p (1/s); NaN where k leaves the table."""
+    """p-k solution: per airspeed and mode the eigenvalue p (1/s); NaN where k leaves the table."""
 
     speeds: np.ndarray
-    p: np.ndarray                    # (n_speeds, n_modes) complex
+    p: np.ndarray  # (n_speeds, n_modes) complex
     flutter_speed: float | None
     flutter_mode: int | None
 
 
-def pk_solution(modal: ModalModel, table: GAFTable, air_density: float, speeds: np.ndarray,
-                max_iter: int = 60, tol: float = 1e-8) -> PKResult:
+def pk_solution(
+    modal: ModalModel,
+    table: GAFTable,
+    air_density: float,
+    speeds: np.ndarray,
+    max_iter: int = 60,
+    tol: float = 1e-8,
+) -> PKResult:
     """p-k method on the tabulated GAFs (cubic splines in k, with Q(0) at k = 0).
 
     For each mode, p is found from det(p^2 M + p C + K - q_d Q(k)) = 0 with k = Im(p) b_R / V,
@@ -157,7 +193,7 @@ def pk_solution(modal: ModalModel, table: GAFTable, air_density: float, speeds: 
     p_all = np.full((len(speeds), n), complex(np.nan, np.nan))
     guess = 1j * modal.omega.copy()
     for iv, V in enumerate(speeds):
-        q = 0.5 * air_density * V ** 2
+        q = 0.5 * air_density * V**2
         for j in range(n):
             p = guess[j]
             for _ in range(max_iter):
@@ -165,8 +201,12 @@ def pk_solution(modal: ModalModel, table: GAFTable, air_density: float, speeds: 
                 if k > table.k[-1]:
                     p = complex(np.nan, np.nan)
                     break
-                A = np.block([[np.zeros((n, n)), np.eye(n)],
-                              [-Minv @ (modal.K - q * spline(k)), -Minv @ modal.C]])
+                A = np.block(
+                    [
+                        [np.zeros((n, n)), np.eye(n)],
+                        [-Minv @ (modal.K - q * spline(k)), -Minv @ modal.C],
+                    ]
+                )
                 lam = np.linalg.eigvals(A)
                 lam = lam[lam.imag >= 0]
                 p_new = lam[np.argmin(np.abs(lam - p))]

@@ -49,8 +49,14 @@ def _steady_influence(aerogrid: dict, mach: float) -> np.ndarray:
     return A_vlm
 
 
-def _oscillatory_chunk(aerogrid: dict, mach: float, omega_over_u: np.ndarray, n_real: int,
-                       mirrored: bool, blas_threads: int | None = None) -> np.ndarray:
+def _oscillatory_chunk(
+    aerogrid: dict,
+    mach: float,
+    omega_over_u: np.ndarray,
+    n_real: int,
+    mirrored: bool,
+    blas_threads: int | None = None,
+) -> np.ndarray:
     """Q_jj for a few frequencies (runs in a worker process, one BLAS thread per worker)."""
     A_vlm = _steady_influence(aerogrid, mach)
     out = []
@@ -58,8 +64,11 @@ def _oscillatory_chunk(aerogrid: dict, mach: float, omega_over_u: np.ndarray, n_
     # workers would only compete for the same cores.
     with np.errstate(all="ignore"), threadpool_limits(blas_threads):
         for kk in omega_over_u:
-            A = A_vlm + (DLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach, k=float(kk))
-                         if kk > 0 else 0.0)
+            A = A_vlm + (
+                DLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach, k=float(kk))
+                if kk > 0
+                else 0.0
+            )
             out.append(_symmetric(-np.linalg.inv(A), n_real, mirrored))
     return np.array(out, dtype=complex)
 
@@ -67,14 +76,24 @@ def _oscillatory_chunk(aerogrid: dict, mach: float, omega_over_u: np.ndarray, n_
 def aic_cache_key(grid: PanelGrid, mach: float, omega_over_u: np.ndarray) -> str:
     """Hash of everything that defines the influence matrices."""
     h = hashlib.sha256()
-    for arr in (grid.corners, np.array([grid.n_real, mach]), np.asarray(omega_over_u, dtype=float)):
+    for arr in (
+        grid.corners,
+        np.array([grid.n_real, mach]),
+        np.asarray(omega_over_u, dtype=float),
+    ):
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     h.update(f"{AIC_SCHEMA}|panelaero{version('panelaero')}|parabolic".encode())
     return h.hexdigest()
 
 
-def pressure_influence(grid: PanelGrid, mach: float, k_reduced: np.ndarray, b_ref: float,
-                       workers: int | None = None, use_cache: bool = True) -> np.ndarray:
+def pressure_influence(
+    grid: PanelGrid,
+    mach: float,
+    k_reduced: np.ndarray,
+    b_ref: float,
+    workers: int | None = None,
+    use_cache: bool = True,
+) -> np.ndarray:
     """Q_jj(k) for each reduced frequency (n_k, n_real, n_real), symmetric if mirrored.
 
     Parameters
@@ -97,16 +116,26 @@ def pressure_influence(grid: PanelGrid, mach: float, k_reduced: np.ndarray, b_re
     if threading.active_count() > 1:
         workers = 1  # forking a threaded process (a node, an executor) is unsafe: run serially
     chunks = np.array_split(np.arange(len(omega_over_u)), workers)
-    log.info("aero: DLM on %d panels at %d reduced frequencies (%d processes)", grid.n,
-             len(omega_over_u), workers)
+    log.info(
+        "aero: DLM on %d panels at %d reduced frequencies (%d processes)",
+        grid.n,
+        len(omega_over_u),
+        workers,
+    )
     if workers == 1:
         Q = _oscillatory_chunk(aerogrid, mach, omega_over_u, grid.n_real, grid.mirrored)
     else:
         ctx = multiprocessing.get_context("fork")  # no re-import of __main__, unlike spawn
         with concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            parts = pool.map(_oscillatory_chunk, [aerogrid] * workers, [mach] * workers,
-                             [omega_over_u[c] for c in chunks], [grid.n_real] * workers,
-                             [grid.mirrored] * workers, [1] * workers)
+            parts = pool.map(
+                _oscillatory_chunk,
+                [aerogrid] * workers,
+                [mach] * workers,
+                [omega_over_u[c] for c in chunks],
+                [grid.n_real] * workers,
+                [grid.mirrored] * workers,
+                [1] * workers,
+            )
             Q = np.concatenate(list(parts))
     if use_cache:
         cache.save("aic", key, {"Q": Q})
@@ -115,5 +144,6 @@ def pressure_influence(grid: PanelGrid, mach: float, k_reduced: np.ndarray, b_re
 
 def steady_influence(grid: PanelGrid, mach: float) -> np.ndarray:
     """Q_jj at k = 0 (vortex lattice), symmetric if mirrored; real (n_real, n_real)."""
-    return _symmetric(-np.linalg.inv(_steady_influence(grid.panelaero_grid(), mach)), grid.n_real,
-                      grid.mirrored)
+    return _symmetric(
+        -np.linalg.inv(_steady_influence(grid.panelaero_grid(), mach)), grid.n_real, grid.mirrored
+    )

@@ -55,12 +55,14 @@ def reference_length(config: TailConfig) -> float:
 
 
 def fin_grid(config: TailConfig) -> PanelGrid:
-    """The configured panel grid on the fin (with its image when the root is a reflection plane)."""
+    """The configured panel grid on the fin (with its image if the root is a reflection plane)."""
     a = config.aero
     return planform_grid(config.geometry, a.panels.n_chord, a.panels.n_span, a.reflection_plane)
 
 
-def modal_normalwash(structure: Structure, grid: PanelGrid, n_modes: int) -> tuple[np.ndarray, ...]:
+def modal_normalwash(
+    structure: Structure, grid: PanelGrid, n_modes: int
+) -> tuple[np.ndarray, ...]:
     """Mode values at force points, values and x-slopes at control points (n_real, n_modes)."""
     n = grid.n_real
     w_force, _ = structure.mode_shapes_at(grid.force_points[:n, :2], n_modes)
@@ -68,37 +70,48 @@ def modal_normalwash(structure: Structure, grid: PanelGrid, n_modes: int) -> tup
     return w_force, w_ctrl, slope_ctrl
 
 
-def generalized_forces(Qjj: np.ndarray, k: np.ndarray, b_ref: float, grid: PanelGrid,
-                       w_force: np.ndarray, w_ctrl: np.ndarray, slope_ctrl: np.ndarray) -> np.ndarray:
+def generalized_forces(
+    Qjj: np.ndarray,
+    k: np.ndarray,
+    b_ref: float,
+    grid: PanelGrid,
+    w_force: np.ndarray,
+    w_ctrl: np.ndarray,
+    slope_ctrl: np.ndarray,
+) -> np.ndarray:
     """Q(k) (n_k, n_modes, n_modes) from pressure influence matrices, Eq. (20)."""
-    weighted = (grid.areas[:grid.n_real, None] * w_force).T  # Phi_f^T diag(A)
+    weighted = (grid.areas[: grid.n_real, None] * w_force).T  # Phi_f^T diag(A)
     out = np.empty((len(k), w_force.shape[1], w_force.shape[1]), dtype=complex)
-    for l, kl in enumerate(k):
-        normalwash = -(slope_ctrl + 1j * (kl / b_ref) * w_ctrl)
-        out[l] = weighted @ (Qjj[l] @ normalwash)
+    for j, kj in enumerate(k):
+        normalwash = -(slope_ctrl + 1j * (kj / b_ref) * w_ctrl)
+        out[j] = weighted @ (Qjj[j] @ normalwash)
     return out
 
 
-def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None,
-              use_cache: bool = True) -> GAFTable:
+def gaf_table(
+    config: TailConfig, structure: Structure, n_modes: int | None = None, use_cache: bool = True
+) -> GAFTable:
     """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed)."""
     n = n_modes or len(structure.fe.freq_hz)
     grid = fin_grid(config)
     k = reduced_frequencies(config)
     b_ref = reference_length(config)
-    Qjj = pressure_influence(grid, config.aero.mach, k, b_ref, workers=config.aero.workers,
-                             use_cache=use_cache)
+    Qjj = pressure_influence(
+        grid, config.aero.mach, k, b_ref, workers=config.aero.workers, use_cache=use_cache
+    )
     shapes = modal_normalwash(structure, grid, n)
     Q = generalized_forces(Qjj, k, b_ref, grid, *shapes)
-    Q0 = generalized_forces(steady_influence(grid, config.aero.mach)[None], np.zeros(1), b_ref, grid,
-                            *shapes)[0].real
+    Q0 = generalized_forces(
+        steady_influence(grid, config.aero.mach)[None], np.zeros(1), b_ref, grid, *shapes
+    )[0].real
     return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
 
 
 def aero_cache_key(config: TailConfig, salt: str = "") -> str:
     """Hash of the config sections that define the aerodynamic model (structure included)."""
-    return section_hash(config, ("geometry", "material", "mesh", "piezo", "patches", "modal", "aero"),
-                        salt)
+    return section_hash(
+        config, ("geometry", "material", "mesh", "piezo", "patches", "modal", "aero"), salt
+    )
 
 
 def lift_curve_slope(grid: PanelGrid, mach: float) -> float:

@@ -39,28 +39,41 @@ class AeroModel:
     def system(self, airspeed: float | None = None) -> AeroelasticSystem:
         """Eq. (27) at ``airspeed`` (default: the configured one)."""
         a = self.config.aero
-        return aeroelastic_state_space(self.modal, self.rfa, airspeed or a.airspeed, a.air_density,
-                                       self.table.b_ref)
+        return aeroelastic_state_space(
+            self.modal, self.rfa, airspeed or a.airspeed, a.air_density, self.table.b_ref
+        )
 
 
-def cached_fit(config: TailConfig, table: GAFTable, method: str, n_lag: int, match_k0: bool,
-               use_cache: bool = True) -> RationalApproximation:
+def cached_fit(
+    config: TailConfig,
+    table: GAFTable,
+    method: str,
+    n_lag: int,
+    match_k0: bool,
+    use_cache: bool = True,
+) -> RationalApproximation:
     """Fit (or load) the rational approximation of ``table``; keyed by the config and settings."""
     key = aero_cache_key(config, f"{RFA_SCHEMA}|{method}|{n_lag}|{match_k0}|{table.n_modes}")
     if use_cache:
         hit = cache.load("rfa", key)
         if hit is not None:
-            return RationalApproximation(method=str(hit["method"]), n_lag=int(hit["n_lag"]),
-                                         rel_error=float(hit["rel_error"]),
-                                         **{k: hit[k] for k in ("A0", "A1", "A2", "D", "E", "R")})
+            return RationalApproximation(
+                method=str(hit["method"]),
+                n_lag=int(hit["n_lag"]),
+                rel_error=float(hit["rel_error"]),
+                **{k: hit[k] for k in ("A0", "A1", "A2", "D", "E", "R")},
+            )
     approx = fit_rfa(table, method, n_lag, match_k0)
     if use_cache:
-        cache.save("rfa", key, {f.name: np.asarray(getattr(approx, f.name)) for f in fields(approx)})
+        cache.save(
+            "rfa", key, {f.name: np.asarray(getattr(approx, f.name)) for f in fields(approx)}
+        )
     return approx
 
 
-def build_aero_model(config: TailConfig, n_modes: int | None = None,
-                     use_cache: bool = True) -> AeroModel:
+def build_aero_model(
+    config: TailConfig, n_modes: int | None = None, use_cache: bool = True
+) -> AeroModel:
     """Structure, GAFs and the configured fit for ``n_modes`` (default ``modal.n_modes``)."""
     structure = Structure.from_config(config, use_cache=use_cache)
     n = n_modes or config.modal.n_modes
@@ -68,6 +81,10 @@ def build_aero_model(config: TailConfig, n_modes: int | None = None,
     table = gaf_table(config, structure, n, use_cache=use_cache)
     r = config.aero.rfa
     approx = cached_fit(config, table, r.method, r.n_lag, r.match_k0, use_cache)
-    log.info("aero: %s fit, %d lag states, weighted error %.2f %%", approx.method, approx.n_states,
-             100 * approx.rel_error)
+    log.info(
+        "aero: %s fit, %d lag states, weighted error %.2f %%",
+        approx.method,
+        approx.n_states,
+        100 * approx.rel_error,
+    )
     return AeroModel(structure=structure, modal=modal, table=table, rfa=approx)

@@ -100,32 +100,63 @@ class PanelGrid:
     def panelaero_grid(self) -> dict:
         """The aerogrid mapping that ``panelaero.DLM`` and ``panelaero.VLM`` read."""
         left, right = self.doublet_ends
-        return {"offset_j": self.control_points, "offset_l": self.force_points,
-                "offset_k": self.centroids, "offset_P1": left, "offset_P3": right,
-                "N": self.normals, "A": self.areas, "l": self.chords, "n": self.n}
+        return {
+            "offset_j": self.control_points,
+            "offset_l": self.force_points,
+            "offset_k": self.centroids,
+            "offset_P1": left,
+            "offset_P3": right,
+            "N": self.normals,
+            "A": self.areas,
+            "l": self.chords,
+            "n": self.n,
+        }
 
 
-def planform_grid(geometry: Geometry, n_chord: int, n_span: int, reflection_plane: bool,
-                  span_stations: np.ndarray | None = None) -> PanelGrid:
+def planform_grid(
+    geometry: Geometry,
+    n_chord: int,
+    n_span: int,
+    reflection_plane: bool,
+    span_stations: np.ndarray | None = None,
+) -> PanelGrid:
     """Panel grid in (chord fraction, span) on a trapezoidal planform.
 
     Uniform in chord fraction; uniform in span unless ``span_stations`` (n_span + 1 increasing
     values from 0 to the span) are given.
     """
     xi = np.linspace(0.0, 1.0, n_chord + 1)
-    y = np.linspace(0.0, geometry.span, n_span + 1) if span_stations is None else np.asarray(span_stations)
-    if len(y) != n_span + 1 or np.any(np.diff(y) <= 0) or y[0] != 0.0 or not np.isclose(y[-1], geometry.span):
-        raise ValueError(f"span_stations must be {n_span + 1} increasing values from 0 to {geometry.span}")
+    y = (
+        np.linspace(0.0, geometry.span, n_span + 1)
+        if span_stations is None
+        else np.asarray(span_stations)
+    )
+    if (
+        len(y) != n_span + 1
+        or np.any(np.diff(y) <= 0)
+        or y[0] != 0.0
+        or not np.isclose(y[-1], geometry.span)
+    ):
+        raise ValueError(
+            f"span_stations must be {n_span + 1} increasing values from 0 to {geometry.span}"
+        )
 
     def point(i: int, j: int) -> np.ndarray:
         yy = y[j]
         return np.array([geometry.x_leading_edge(yy) + xi[i] * geometry.chord(yy), yy, 0.0])
 
-    corners = np.array([[point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1)]
-                        for j in range(n_span) for i in range(n_chord)])
+    corners = np.array(
+        [
+            [point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1)]
+            for j in range(n_span)
+            for i in range(n_chord)
+        ]
+    )
     n_real = len(corners)
     if reflection_plane:
-        image = corners[:, [3, 2, 1, 0]].copy()  # swap left and right so the image is left to right
+        image = corners[
+            :, [3, 2, 1, 0]
+        ].copy()  # swap left and right so the image is left to right
         image[:, :, 1] *= -1.0
         corners = np.concatenate([corners, image])
     return PanelGrid(corners=corners, n_real=n_real, n_chord=n_chord, n_span=n_span)

@@ -56,8 +56,12 @@ class RationalApproximation:
         """Q(i k) of the approximation, (n_k, n, n) complex."""
         s = 1j * np.asarray(k, dtype=float)
         lag = s[:, None] / (s[:, None] - self.R[None, :])  # (n_k, m)
-        return (self.A0[None] + s[:, None, None] * self.A1 + (s ** 2)[:, None, None] * self.A2
-                + np.einsum("im,lm,mj->lij", self.D, lag, self.E))
+        return (
+            self.A0[None]
+            + s[:, None, None] * self.A1
+            + (s**2)[:, None, None] * self.A2
+            + np.einsum("im,lm,mj->lij", self.D, lag, self.E)
+        )
 
 
 def entry_weights(Q: np.ndarray) -> np.ndarray:
@@ -79,7 +83,7 @@ def _initial_roots(k: np.ndarray, m: int) -> np.ndarray:
 def _roger_solve(k: np.ndarray, Q: np.ndarray, gamma: np.ndarray, A0: np.ndarray | None):
     """Least squares of Roger's form for fixed roots; returns (A0, A1, A2, lag matrices)."""
     s = 1j * k
-    cols = [s, s ** 2] + [s / (s + g) for g in gamma]
+    cols = [s, s**2] + [s / (s + g) for g in gamma]
     if A0 is None:
         cols = [np.ones_like(s)] + cols
         target = Q
@@ -102,8 +106,17 @@ def _roger_form(A0, A1, A2, lags, gamma, error: float = np.nan) -> RationalAppro
     n, m = A0.shape[0], len(gamma)
     D = np.hstack(list(lags)) if m else np.zeros((n, 0))
     E = np.vstack([np.eye(n)] * m) if m else np.zeros((0, n))
-    return RationalApproximation(method="roger", A0=A0, A1=A1, A2=A2, D=D, E=E,
-                                 R=-np.repeat(gamma, n), n_lag=m, rel_error=error)
+    return RationalApproximation(
+        method="roger",
+        A0=A0,
+        A1=A1,
+        A2=A2,
+        D=D,
+        E=E,
+        R=-np.repeat(gamma, n),
+        n_lag=m,
+        rel_error=error,
+    )
 
 
 def _fit_data(table: GAFTable, match_k0: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -127,12 +140,25 @@ def fit_roger(table: GAFTable, n_lag: int, match_k0: bool = True) -> RationalApp
         return np.concatenate([diff.real.ravel(), diff.imag.ravel()])
 
     bounds = np.log(ROOT_BOUNDS * table.k.max())
-    sol = least_squares(residual, np.log(_initial_roots(table.k, n_lag)), bounds=tuple(bounds),
-                        method="trf", xtol=FIT_TOL, ftol=FIT_TOL, max_nfev=MAX_NFEV)
+    sol = least_squares(
+        residual,
+        np.log(_initial_roots(table.k, n_lag)),
+        bounds=tuple(bounds),
+        method="trf",
+        xtol=FIT_TOL,
+        ftol=FIT_TOL,
+        max_nfev=MAX_NFEV,
+    )
     best = approximation(sol.x)
     gamma = np.exp(sol.x)
-    return _roger_form(best.A0, best.A1, best.A2, np.split(best.D, n_lag, axis=1), gamma,
-                       weighted_error(best.evaluate(table.k), table.Q, W))
+    return _roger_form(
+        best.A0,
+        best.A1,
+        best.A2,
+        np.split(best.D, n_lag, axis=1),
+        gamma,
+        weighted_error(best.evaluate(table.k), table.Q, W),
+    )
 
 
 class _MinimumStateProblem:
@@ -149,16 +175,16 @@ class _MinimumStateProblem:
         self.Q, self.W, self.A0_fixed, self.m = Q, W, A0, m
         self.n = Q.shape[1]
         s = self.s
-        regressors = ([np.ones_like(s)] if A0 is None else []) + [s, s ** 2]
+        regressors = ([np.ones_like(s)] if A0 is None else []) + [s, s**2]
         B = np.array(regressors).T
-        self.B = np.vstack([B.real, B.imag])                       # (2L, nb)
+        self.B = np.vstack([B.real, B.imag])  # (2L, nb)
         self.B_pinv = np.linalg.pinv(self.B)
         self.P_perp = np.eye(len(self.B)) - self.B @ self.B_pinv
         self.target = Q if A0 is None else Q - A0[None]
 
     def unpack(self, p: np.ndarray):
         n, m = self.n, self.m
-        return p[:n * m].reshape(n, m), p[n * m:2 * n * m].reshape(m, n), p[2 * n * m:]
+        return p[: n * m].reshape(n, m), p[n * m : 2 * n * m].reshape(m, n), p[2 * n * m :]
 
     @staticmethod
     def pack(D: np.ndarray, E: np.ndarray, gamma: np.ndarray) -> np.ndarray:
@@ -208,7 +234,7 @@ def _alternate_DE(k, Q, W, A0_fixed, gamma, D, E, sweeps: int):
     lag = s[:, None] / (s[:, None] + gamma[None, :])  # (L, m)
     n, m = Q.shape[1], len(gamma)
     base = [np.ones_like(s)] if A0_fixed is None else []
-    base += [s, s ** 2]
+    base += [s, s**2]
     target = Q if A0_fixed is None else Q - A0_fixed[None]
     nb = len(base)
     for _ in range(sweeps):
@@ -220,10 +246,11 @@ def _alternate_DE(k, Q, W, A0_fixed, gamma, D, E, sweeps: int):
             cols.append((lag[:, None, :] * D[None]).reshape(-1, m) * np.tile(w, len(s))[:, None])
             X = np.hstack(cols)
             y = (target[:, :, j] * w[None]).ravel()
-            sol, *_ = np.linalg.lstsq(np.vstack([X.real, X.imag]), np.concatenate([y.real, y.imag]),
-                                      rcond=None)
-            Xs[:, :, j] = sol[:nb * n].reshape(nb, n)
-            E[:, j] = sol[nb * n:]
+            sol, *_ = np.linalg.lstsq(
+                np.vstack([X.real, X.imag]), np.concatenate([y.real, y.imag]), rcond=None
+            )
+            Xs[:, :, j] = sol[: nb * n].reshape(nb, n)
+            E[:, j] = sol[nb * n :]
         # Row i: Q_i.(l) = sum_b base_b(l) X_b,i. + D_i. diag(lag_l) E
         for i in range(n):
             w = W[i, :]
@@ -231,10 +258,11 @@ def _alternate_DE(k, Q, W, A0_fixed, gamma, D, E, sweeps: int):
             cols.append((lag[:, None, :] * E.T[None]).reshape(-1, m) * np.tile(w, len(s))[:, None])
             X = np.hstack(cols)
             y = (target[:, i, :] * w[None]).ravel()
-            sol, *_ = np.linalg.lstsq(np.vstack([X.real, X.imag]), np.concatenate([y.real, y.imag]),
-                                      rcond=None)
-            Xs[:, i, :] = sol[:nb * n].reshape(nb, n)
-            D[i, :] = sol[nb * n:]
+            sol, *_ = np.linalg.lstsq(
+                np.vstack([X.real, X.imag]), np.concatenate([y.real, y.imag]), rcond=None
+            )
+            Xs[:, i, :] = sol[: nb * n].reshape(nb, n)
+            D[i, :] = sol[nb * n :]
     A0 = Xs[0] if A0_fixed is None else A0_fixed
     return A0, Xs[-2], Xs[-1], D, E
 
@@ -256,19 +284,39 @@ def fit_minimum_state(table: GAFTable, n_lag: int, match_k0: bool = True) -> Rat
     lower, upper = np.full(p0.shape, -np.inf), np.full(p0.shape, np.inf)
     lower[-n_lag:], upper[-n_lag:] = np.log(ROOT_BOUNDS * table.k.max())
     p0[-n_lag:] = np.clip(p0[-n_lag:], lower[-n_lag:] + 1e-9, upper[-n_lag:] - 1e-9)
-    sol = least_squares(problem.residual, p0, jac=problem.jacobian, bounds=(lower, upper),
-                        method="trf", x_scale="jac", ftol=FIT_TOL, xtol=FIT_TOL, max_nfev=MAX_NFEV)
+    sol = least_squares(
+        problem.residual,
+        p0,
+        jac=problem.jacobian,
+        bounds=(lower, upper),
+        method="trf",
+        x_scale="jac",
+        ftol=FIT_TOL,
+        xtol=FIT_TOL,
+        max_nfev=MAX_NFEV,
+    )
     D, E, lg = problem.unpack(sol.x)
     linear = problem.linear_coefficients(sol.x)
     A0 = A0_fixed if A0_fixed is not None else linear.pop(0)
     A1, A2 = linear
-    approx = RationalApproximation(method="minimum_state", A0=A0, A1=A1, A2=A2, D=D, E=E,
-                                   R=-np.exp(lg), n_lag=n_lag, rel_error=np.nan)
+    approx = RationalApproximation(
+        method="minimum_state",
+        A0=A0,
+        A1=A1,
+        A2=A2,
+        D=D,
+        E=E,
+        R=-np.exp(lg),
+        n_lag=n_lag,
+        rel_error=np.nan,
+    )
     error = weighted_error(approx.evaluate(table.k), table.Q, W)
     return RationalApproximation(**{**approx.__dict__, "rel_error": error})
 
 
-def fit_rfa(table: GAFTable, method: str, n_lag: int, match_k0: bool = True) -> RationalApproximation:
+def fit_rfa(
+    table: GAFTable, method: str, n_lag: int, match_k0: bool = True
+) -> RationalApproximation:
     """Fit the configured method."""
     if method == "minimum_state":
         return fit_minimum_state(table, n_lag, match_k0)

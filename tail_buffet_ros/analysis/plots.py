@@ -27,8 +27,9 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _planform(ax, outline: np.ndarray, patches: Sequence[np.ndarray],
-              points: dict[str, tuple[float, float]]) -> None:
+def _planform(
+    ax, outline: np.ndarray, patches: Sequence[np.ndarray], points: dict[str, tuple[float, float]]
+) -> None:
     closed = np.vstack([outline, outline[:1]])
     ax.plot(closed[:, 0], closed[:, 1], "k-", lw=0.8)
     for corners in patches:
@@ -42,9 +43,17 @@ def _planform(ax, outline: np.ndarray, patches: Sequence[np.ndarray],
     ax.set_ylabel("y (m)")
 
 
-def plot_fields(path: Path, xy: np.ndarray, fields: np.ndarray, titles: Sequence[str],
-                outline: np.ndarray, patches: Sequence[np.ndarray],
-                points: dict[str, tuple[float, float]], colorbar_label: str, ncols: int = 3) -> Path:
+def plot_fields(
+    path: Path,
+    xy: np.ndarray,
+    fields: np.ndarray,
+    titles: Sequence[str],
+    outline: np.ndarray,
+    patches: Sequence[np.ndarray],
+    points: dict[str, tuple[float, float]],
+    colorbar_label: str,
+    ncols: int = 3,
+) -> Path:
     """Contour plots of scalar fields on the planform, one panel per column of ``fields``.
 
     Parameters
@@ -57,25 +66,39 @@ def plot_fields(path: Path, xy: np.ndarray, fields: np.ndarray, titles: Sequence
     plt = _pyplot()
     n = fields.shape[1]
     nrows = int(np.ceil(n / ncols))
-    fig, axes = plt.subplots(nrows, min(ncols, n), figsize=(4.2 * min(ncols, n), 3.9 * nrows),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        nrows, min(ncols, n), figsize=(4.2 * min(ncols, n), 3.9 * nrows), squeeze=False
+    )
     for k, ax in enumerate(axes.flat):
         if k >= n:
             ax.set_visible(False)
             continue
         f = fields[:, k]
         lim = np.max(np.abs(f)) or 1.0
-        cs = ax.tricontourf(xy[:, 0], xy[:, 1], f, levels=np.linspace(-lim, lim, 25), cmap="RdBu_r")
-        fig.colorbar(cs, ax=ax, shrink=0.8, label=colorbar_label, format="%.2g",
-                     ticks=np.linspace(-lim, lim, 5))
+        cs = ax.tricontourf(
+            xy[:, 0], xy[:, 1], f, levels=np.linspace(-lim, lim, 25), cmap="RdBu_r"
+        )
+        fig.colorbar(
+            cs,
+            ax=ax,
+            shrink=0.8,
+            label=colorbar_label,
+            format="%.2g",
+            ticks=np.linspace(-lim, lim, 5),
+        )
         _planform(ax, outline, patches, points)
         ax.set_title(titles[k], fontsize=9)
     return _save(fig, path)
 
 
-def plot_gaf_fit(path: Path, k: np.ndarray, Q: np.ndarray, fits: dict[str, tuple[np.ndarray, np.ndarray]],
-                 entries: Sequence[tuple[int, int]]) -> Path:
-    """Tabulated GAF entries (circles) against fitted curves (lines), the analogue of Fig. 6 of [1].
+def plot_gaf_fit(
+    path: Path,
+    k: np.ndarray,
+    Q: np.ndarray,
+    fits: dict[str, tuple[np.ndarray, np.ndarray]],
+    entries: Sequence[tuple[int, int]],
+) -> Path:
+    """Tabulated GAF entries (circles) against fitted curves (lines): Fig. 6 of [1].
 
     ``fits`` maps a label to (k_dense, Q_fit(k_dense)).
     """
@@ -110,8 +133,13 @@ def plot_rfa_study(path: Path, rows: Sequence[dict]) -> Path:
     return _save(fig, path)
 
 
-def plot_root_locus(path: Path, speeds: np.ndarray, eigenvalues: np.ndarray, f_max_hz: float,
-                    flutter_speed: float | None) -> Path:
+def plot_root_locus(
+    path: Path,
+    speeds: np.ndarray,
+    eigenvalues: np.ndarray,
+    f_max_hz: float,
+    flutter_speed: float | None,
+) -> Path:
     """Eigenvalues of A_a over airspeed (colour), frequency against real part."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 5))
@@ -121,7 +149,9 @@ def plot_root_locus(path: Path, speeds: np.ndarray, eigenvalues: np.ndarray, f_m
     sc = ax.scatter(lam.real[keep], lam.imag[keep] / (2 * np.pi), c=V[keep], s=6, cmap="viridis")
     fig.colorbar(sc, ax=ax, label="airspeed (m/s)")
     ax.axvline(0.0, color="k", lw=0.8)
-    title = "root locus of A_a" + (f", flutter at {flutter_speed:.1f} m/s" if flutter_speed else "")
+    title = "root locus of A_a" + (
+        f", flutter at {flutter_speed:.1f} m/s" if flutter_speed else ""
+    )
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("Re(lambda) (1/s)")
     ax.set_ylabel("Im(lambda) / 2 pi (Hz)")
@@ -148,9 +178,15 @@ def plot_vg(path: Path, speeds: np.ndarray, p: np.ndarray, label: str = "p-k") -
     return _save(fig, path)
 
 
-def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[tuple[int, int]],
-                 natural_hz: Sequence[float], fitted: np.ndarray | None = None,
-                 title: str = "") -> Path:
+def plot_spectra(
+    path: Path,
+    omega: np.ndarray,
+    S: np.ndarray,
+    pairs: Sequence[tuple[int, int]],
+    natural_hz: Sequence[float],
+    fitted: np.ndarray | None = None,
+    title: str = "",
+) -> Path:
     """Auto-spectra S_ii (two-sided, rad/s) and coherences |S_ij|^2 / (S_ii S_jj) against hertz.
 
     ``fitted`` (same shape as S) is drawn dashed over the target; natural frequencies are marked.
@@ -160,12 +196,12 @@ def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[t
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     points = sorted({i for pair in pairs for i in pair})
     for i in points:
-        line, = ax1.semilogy(f, S[:, i, i].real, label=f"point {i}")
+        (line,) = ax1.semilogy(f, S[:, i, i].real, label=f"point {i}")
         if fitted is not None:
             ax1.semilogy(f, fitted[:, i, i].real, "--", color=line.get_color())
     for i, j in pairs:
         coh = np.abs(S[:, i, j]) ** 2 / (S[:, i, i].real * S[:, j, j].real)
-        line, = ax2.plot(f, coh, label=f"points {i}-{j}")
+        (line,) = ax2.plot(f, coh, label=f"points {i}-{j}")
         if fitted is not None:
             cf = np.abs(fitted[:, i, j]) ** 2 / (fitted[:, i, i].real * fitted[:, j, j].real)
             ax2.plot(f, cf, "--", color=line.get_color())
@@ -182,12 +218,16 @@ def plot_spectra(path: Path, omega: np.ndarray, S: np.ndarray, pairs: Sequence[t
     return _save(fig, path)
 
 
-def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_share: np.ndarray) -> Path:
+def plot_pod(
+    path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_share: np.ndarray
+) -> Path:
     """POD eigenvalues lambda_i(omega) of the retained modes, with their band-energy shares."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for i in range(eigenvalues.shape[1]):
-        ax.semilogy(omega / (2 * np.pi), eigenvalues[:, i], label=f"{i + 1}: {100 * energy_share[i]:.1f} %")
+        ax.semilogy(
+            omega / (2 * np.pi), eigenvalues[:, i], label=f"{i + 1}: {100 * energy_share[i]:.1f} %"
+        )
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("lambda_i (N^2 s/rad)")
     ax.set_title("POD eigenvalues of S_FF (band-energy share)", fontsize=10)
@@ -196,18 +236,28 @@ def plot_pod(path: Path, omega: np.ndarray, eigenvalues: np.ndarray, energy_shar
     return _save(fig, path)
 
 
-def plot_tradeoff(path: Path, curves: dict[str, Sequence], chosen: dict[str, tuple[float, float]],
-                  voltage_limit: float) -> Path:
+def plot_tradeoff(
+    path: Path,
+    curves: dict[str, Sequence],
+    chosen: dict[str, tuple[float, float]],
+    voltage_limit: float,
+) -> Path:
     """rms reduction at A against the largest 3-sigma patch voltage, per controller."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for name, pts in curves.items():
-        ok = [(3 * p.max_rms_V, 100 * p.reduction) for p in pts if p.stable and np.isfinite(p.reduction)]
+        ok = [
+            (3 * p.max_rms_V, 100 * p.reduction)
+            for p in pts
+            if p.stable and np.isfinite(p.reduction)
+        ]
         if ok:
             v, r = zip(*sorted(ok))
-            line, = ax.plot(v, r, ".-", label=name)
+            (line,) = ax.plot(v, r, ".-", label=name)
             if name in chosen:
-                ax.plot(chosen[name][1], chosen[name][0], "o", color=line.get_color(), ms=8, mfc="none")
+                ax.plot(
+                    chosen[name][1], chosen[name][0], "o", color=line.get_color(), ms=8, mfc="none"
+                )
     ax.axvline(voltage_limit, color="k", ls="--", lw=0.8, label=f"limit {voltage_limit:.0f} V")
     ax.set_xscale("log")
     ax.set_xlabel("largest 3-sigma patch voltage (V)")
@@ -218,7 +268,9 @@ def plot_tradeoff(path: Path, curves: dict[str, Sequence], chosen: dict[str, tup
     return _save(fig, path)
 
 
-def plot_displacement(path: Path, t: np.ndarray, open_loop: np.ndarray, closed_loop: np.ndarray) -> Path:
+def plot_displacement(
+    path: Path, t: np.ndarray, open_loop: np.ndarray, closed_loop: np.ndarray
+) -> Path:
     """Displacement at A, control off and on (Fig. 8 of [1])."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.6))
@@ -235,7 +287,9 @@ def plot_voltages(path: Path, t: np.ndarray, V: np.ndarray) -> Path:
     """Voltages of actuators 1-3, 4-6, 7-9 (Figs. 9-11 of [1])."""
     plt = _pyplot()
     groups = [range(i, min(i + 3, V.shape[1])) for i in range(0, V.shape[1], 3)]
-    fig, axes = plt.subplots(len(groups), 1, figsize=(9, 2.6 * len(groups)), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(groups), 1, figsize=(9, 2.6 * len(groups)), sharex=True, squeeze=False
+    )
     for ax, g in zip(axes[:, 0], groups):
         for j in g:
             ax.plot(t, V[:, j], lw=0.5, label=f"actuator {j + 1}")
@@ -246,9 +300,15 @@ def plot_voltages(path: Path, t: np.ndarray, V: np.ndarray) -> Path:
     return _save(fig, path)
 
 
-def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, dt: float,
-                         f_exact: np.ndarray, exact: dict[str, np.ndarray],
-                         natural_hz: Sequence[float]) -> Path:
+def plot_psd_open_closed(
+    path: Path,
+    z_open: np.ndarray,
+    z_closed: np.ndarray,
+    dt: float,
+    f_exact: np.ndarray,
+    exact: dict[str, np.ndarray],
+    natural_hz: Sequence[float],
+) -> Path:
     """PSD of z_A open and closed loop: Welch of the simulation and the exact sampled-loop PSD."""
     import scipy.signal
 
@@ -256,9 +316,15 @@ def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, d
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for label, z in (("open", z_open), ("closed", z_closed)):
         f, G = scipy.signal.welch(z, fs=1 / dt, nperseg=min(len(z), 4096))
-        line, = ax.semilogy(f, G / 2, lw=0.8, label=f"{label} loop (simulated)")
-        ax.semilogy(f_exact, exact[label], "--", color=line.get_color(), lw=1.0,
-                    label=f"{label} loop (exact)")
+        (line,) = ax.semilogy(f, G / 2, lw=0.8, label=f"{label} loop (simulated)")
+        ax.semilogy(
+            f_exact,
+            exact[label],
+            "--",
+            color=line.get_color(),
+            lw=1.0,
+            label=f"{label} loop (exact)",
+        )
     for fn in natural_hz:
         ax.axvline(fn, color="grey", lw=0.6, ls=":")
     ax.set_xlim(0, f_exact.max())
@@ -269,9 +335,16 @@ def plot_psd_open_closed(path: Path, z_open: np.ndarray, z_closed: np.ndarray, d
     return _save(fig, path)
 
 
-def plot_placement(path: Path, outline: np.ndarray, patches: Sequence[np.ndarray],
-                   candidates: np.ndarray, first_round: np.ndarray, chosen: Sequence[tuple],
-                   reductions: Sequence[float], current: np.ndarray) -> Path:
+def plot_placement(
+    path: Path,
+    outline: np.ndarray,
+    patches: Sequence[np.ndarray],
+    candidates: np.ndarray,
+    first_round: np.ndarray,
+    chosen: Sequence[tuple],
+    reductions: Sequence[float],
+    current: np.ndarray,
+) -> Path:
     """Sensor candidates (colour: sof reduction with that one sensor), greedy choice, defaults."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 5.5))
@@ -282,8 +355,14 @@ def plot_placement(path: Path, outline: np.ndarray, patches: Sequence[np.ndarray
     sc = ax.scatter(candidates[:, 0], candidates[:, 1], c=100 * first_round, cmap="viridis", s=60)
     fig.colorbar(sc, ax=ax, label="sof reduction with this sensor alone (%)")
     for k, ((x, y), r) in enumerate(zip(chosen, reductions)):
-        ax.annotate(f"{k + 1}: {100 * r:.1f} %", (x, y), textcoords="offset points", xytext=(6, -10),
-                    fontsize=8, color="r")
+        ax.annotate(
+            f"{k + 1}: {100 * r:.1f} %",
+            (x, y),
+            textcoords="offset points",
+            xytext=(6, -10),
+            fontsize=8,
+            color="r",
+        )
         ax.plot(x, y, "r+", ms=12)
     ax.plot(current[:, 0], current[:, 1], "kx", ms=8, label="config sensors")
     ax.legend(fontsize=8, loc="lower right")

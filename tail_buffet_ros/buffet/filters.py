@@ -27,7 +27,8 @@ from scipy.optimize import least_squares
 
 from .pod import PODModes
 
-#: Function evaluations per parameter of the spectral-factor fit: it converges in a few tens; beyond
+#: Function evaluations per parameter of the spectral-factor fit: it converges in a few tens;
+#: beyond
 #: that it only creeps along the boundary where two real poles merge, for no visible gain.
 MAX_NFEV = 25
 
@@ -52,9 +53,11 @@ class BuffetFilter:
     def frequency_response(self, omega: np.ndarray) -> np.ndarray:
         """H(i w) (n_omega, N, n_modes)."""
         s = 1j * np.asarray(omega)
-        den = np.array([np.polyval(a, s) for a in self.denominators]).T          # (n_w, m)
-        num = np.stack([np.stack([np.polyval(b, s) for b in modes_b], axis=1)
-                        for modes_b in self.numerators], axis=2)                  # (n_w, N, m)
+        den = np.array([np.polyval(a, s) for a in self.denominators]).T  # (n_w, m)
+        num = np.stack(
+            [np.stack([np.polyval(b, s) for b in modes_b], axis=1) for modes_b in self.numerators],
+            axis=2,
+        )  # (n_w, N, m)
         return num / den[:, None, :]
 
     def cross_spectrum(self, omega: np.ndarray) -> np.ndarray:
@@ -80,8 +83,12 @@ class BuffetFilter:
         d = np.concatenate([np.abs(a[-1]) ** (-np.arange(n) / n) for a in self.denominators])
         B, C = d[:, None] * self.B_w, self.C_w / d[None, :]
         blocks = np.arange(len(d)) // n
-        g = np.array([np.sqrt(np.abs(C[:, blocks == i]).max() / np.abs(B[blocks == i]).max())
-                      for i in range(len(self.denominators))])[blocks]
+        g = np.array(
+            [
+                np.sqrt(np.abs(C[:, blocks == i]).max() / np.abs(B[blocks == i]).max())
+                for i in range(len(self.denominators))
+            ]
+        )[blocks]
         return d[:, None] * self.A_w / d[None, :], g[:, None] * B, C / g[None, :]
 
 
@@ -111,7 +118,9 @@ def _ladder_theta(degree: int, freqs: np.ndarray) -> np.ndarray:
     return np.array(theta)
 
 
-def fit_spectral_factor(omega: np.ndarray, power: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def fit_spectral_factor(
+    omega: np.ndarray, power: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Stable minimum-phase (beta, a), deg a = n (monic), deg beta = n - 1, |beta/a|^2 ~ power.
 
     Log-magnitude least squares, weighted towards the energetic part of the band; the start puts
@@ -127,7 +136,7 @@ def fit_spectral_factor(omega: np.ndarray, power: np.ndarray, n: int) -> tuple[n
 
     def model(p):
         den = _sections(p[:n], n)
-        num = _sections(p[n:2 * n - 1], n - 1) if n > 1 else np.ones(1)
+        num = _sections(p[n : 2 * n - 1], n - 1) if n > 1 else np.ones(1)
         return np.exp(p[-1]) * num, den
 
     def residual(p):
@@ -138,7 +147,9 @@ def fit_spectral_factor(omega: np.ndarray, power: np.ndarray, n: int) -> tuple[n
     p0 = np.concatenate([den0, num0, [0.0]])
     num, den = model(p0)
     p0[-1] = 0.5 * np.median(log_p - np.log(np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2))
-    sol = least_squares(residual, p0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=MAX_NFEV * len(p0))
+    sol = least_squares(
+        residual, p0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=MAX_NFEV * len(p0)
+    )
     return model(sol.x)
 
 
@@ -151,8 +162,9 @@ def _numerators(s: np.ndarray, G: np.ndarray, a: np.ndarray, n: int) -> np.ndarr
     return coef.T
 
 
-def fit_mode_filter(omega: np.ndarray, G: np.ndarray, n: int,
-                    iterations: int = 30) -> tuple[np.ndarray, np.ndarray]:
+def fit_mode_filter(
+    omega: np.ndarray, G: np.ndarray, n: int, iterations: int = 30
+) -> tuple[np.ndarray, np.ndarray]:
     """Stable (a, b) with b(i w)/a(i w) ~ G(w) up to a per-frequency phase (module docstring).
 
     The fit runs in s / w0 (w0: the top of the band) for conditioning and is scaled back.
@@ -174,8 +186,8 @@ def fit_mode_filter(omega: np.ndarray, G: np.ndarray, n: int,
         best = (err, b)
         G = G * np.exp(1j * np.angle(np.einsum("kj,kj->k", G.conj(), H)))[:, None]
     b = best[1]
-    a = a * w0 ** np.arange(n + 1)                 # a(s) = w0^n a~(s / w0), monic
-    b = b * w0 ** np.arange(1, n + 1)[None, :]     # b(s) = w0^n b~(s / w0)
+    a = a * w0 ** np.arange(n + 1)  # a(s) = w0^n a~(s / w0), monic
+    b = b * w0 ** np.arange(1, n + 1)[None, :]  # b(s) = w0^n b~(s / w0)
     return a, b
 
 
@@ -184,34 +196,43 @@ def _rank1_error(H: np.ndarray, G: np.ndarray) -> float:
     hh = np.sum(np.abs(H) ** 2, axis=1)
     gg = np.sum(np.abs(G) ** 2, axis=1)
     cross = np.abs(np.einsum("kj,kj->k", G.conj(), H)) ** 2
-    return float(np.sqrt(np.sum(hh ** 2 + gg ** 2 - 2 * cross) / np.sum(gg ** 2)))
+    return float(np.sqrt(np.sum(hh**2 + gg**2 - 2 * cross) / np.sum(gg**2)))
 
 
-def companion_realisation(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def companion_realisation(
+    a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A_i, B_i, C_i) of Eqs. (46)-(47) for a monic a (degree n) and numerators b (N x n)."""
     n = len(a) - 1
     A = np.zeros((n, n))
     A[:-1, 1:] = np.eye(n - 1)
-    A[-1, :] = -a[1:][::-1]                  # -a^(n) ... -a^(1)
+    A[-1, :] = -a[1:][::-1]  # -a^(n) ... -a^(1)
     B = np.zeros((n, 1))
     B[-1, 0] = 1.0
-    C = b[:, ::-1]                           # [b^(n) ... b^(1)]
+    C = b[:, ::-1]  # [b^(n) ... b^(1)]
     return A, B, C
 
 
 def realise(denominators: np.ndarray, numerators: np.ndarray) -> BuffetFilter:
     """Block-diagonal state space of Eqs. (48)-(53) from the filters' polynomials."""
     blocks = [companion_realisation(a, b) for a, b in zip(denominators, numerators)]
-    return BuffetFilter(denominators=np.asarray(denominators), numerators=np.asarray(numerators),
-                        A_w=scipy.linalg.block_diag(*[blk[0] for blk in blocks]),
-                        B_w=scipy.linalg.block_diag(*[blk[1] for blk in blocks]),
-                        C_w=np.hstack([blk[2] for blk in blocks]))
+    return BuffetFilter(
+        denominators=np.asarray(denominators),
+        numerators=np.asarray(numerators),
+        A_w=scipy.linalg.block_diag(*[blk[0] for blk in blocks]),
+        B_w=scipy.linalg.block_diag(*[blk[1] for blk in blocks]),
+        C_w=np.hstack([blk[2] for blk in blocks]),
+    )
 
 
 def fit_filters(modes: PODModes, order: int) -> BuffetFilter:
     """Colorizing filters of every retained mode, realised as Eqs. (48)-(53)."""
-    fits = [fit_mode_filter(modes.omega, modes.vectors[:, :, i] * np.sqrt(modes.eigenvalues[:, i])[:, None],
-                            order) for i in range(modes.n_modes)]
+    fits = [
+        fit_mode_filter(
+            modes.omega, modes.vectors[:, :, i] * np.sqrt(modes.eigenvalues[:, i])[:, None], order
+        )
+        for i in range(modes.n_modes)
+    ]
     return realise(np.array([a for a, _ in fits]), np.array([b for _, b in fits]))
 
 

@@ -52,21 +52,35 @@ def target_spectrum(config: TailConfig) -> CrossSpectrum:
     b = config.buffet
     if b.source == "synthetic":
         omega = 2 * np.pi * np.linspace(b.band_hz[0], b.band_hz[1], b.n_frequencies)
-        return synthetic_cross_spectrum(config.geometry, b.synthetic, b.points.n_chord,
-                                        b.points.n_span, config.aero.airspeed,
-                                        config.aero.dynamic_pressure, omega)
+        return synthetic_cross_spectrum(
+            config.geometry,
+            b.synthetic,
+            b.points.n_chord,
+            b.points.n_span,
+            config.aero.airspeed,
+            config.aero.dynamic_pressure,
+            omega,
+        )
     spectrum = read_cross_spectrum(b.file)
     for i, (x, y, _) in enumerate(spectrum.points):
         if not config.geometry.contains(x, y, tol=1e-6):
-            raise DataFileError(f"buffet file {b.file}: key point {i} at x = {x}, y = {y} lies "
-                                f"outside the planform of the config")
+            raise DataFileError(
+                f"buffet file {b.file}: key point {i} at x = {x}, y = {y} lies "
+                f"outside the planform of the config"
+            )
     lo, hi = 2 * np.pi * np.array(b.band_hz)
     inside = (spectrum.omega >= lo) & (spectrum.omega <= hi)
     if inside.sum() < 16:
-        raise DataFileError(f"buffet file {b.file}: only {int(inside.sum())} frequencies inside "
-                            f"buffet.band_hz = {list(b.band_hz)}; allowed: at least 16")
-    return CrossSpectrum(omega=spectrum.omega[inside], S=spectrum.S[inside], points=spectrum.points,
-                         areas=spectrum.areas)
+        raise DataFileError(
+            f"buffet file {b.file}: only {int(inside.sum())} frequencies inside "
+            f"buffet.band_hz = {list(b.band_hz)}; allowed: at least 16"
+        )
+    return CrossSpectrum(
+        omega=spectrum.omega[inside],
+        S=spectrum.S[inside],
+        points=spectrum.points,
+        areas=spectrum.areas,
+    )
 
 
 def buffet_cache_key(config: TailConfig) -> str:
@@ -91,10 +105,19 @@ def build_buffet_model(config: TailConfig, use_cache: bool = True) -> BuffetMode
     else:
         filters = fit_filters(modes, b.filter_order)
         if use_cache:
-            cache.save("buffet", key, {"denominators": filters.denominators,
-                                       "numerators": filters.numerators})
+            cache.save(
+                "buffet",
+                key,
+                {"denominators": filters.denominators, "numerators": filters.numerators},
+            )
     error = psd_error(spectrum.S, filters.cross_spectrum(spectrum.omega))
-    log.info("buffet: %d key points, %d POD modes (%.1f %% energy), order-%d filters, PSD error "
-             "%.2f %%", spectrum.n_points, modes.n_modes, 100 * modes.retained_energy,
-             b.filter_order, 100 * error)
+    log.info(
+        "buffet: %d key points, %d POD modes (%.1f %% energy), order-%d filters, PSD error "
+        "%.2f %%",
+        spectrum.n_points,
+        modes.n_modes,
+        100 * modes.retained_energy,
+        b.filter_order,
+        100 * error,
+    )
     return BuffetModel(spectrum=spectrum, modes=modes, filters=filters, psd_rel_error=error)

@@ -48,7 +48,7 @@ class PODModes:
 
 
 def tracked_eigenpairs(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues (n_omega, N) and continuous eigenvectors (n_omega, N, N) of Hermitian S(omega)."""
+    """Eigenvalues (n_omega, N), continuous eigenvectors (n_omega, N, N) of Hermitian S(omega)."""
     n_w, N = S.shape[:2]
     lam = np.empty((n_w, N))
     vec = np.empty((n_w, N, N), dtype=complex)
@@ -75,5 +75,9 @@ def pod(spectrum: CrossSpectrum, energy_fraction: float) -> PODModes:
     n_keep = int(np.searchsorted(np.cumsum(share), energy_fraction - 1e-12) + 1)
     n_keep = min(n_keep, len(order))
     keep = order[:n_keep]
-    return PODModes(omega=spectrum.omega, eigenvalues=lam[:, keep], vectors=vec[:, :, keep],
-                    energy_share=share[:n_keep])
+    return PODModes(
+        omega=spectrum.omega,
+        eigenvalues=lam[:, keep],
+        vectors=vec[:, :, keep],
+        energy_share=share[:n_keep],
+    )

@@ -60,9 +60,12 @@ def key_points(geometry: Geometry, n_chord: int, n_span: int) -> tuple[np.ndarra
         y0, y1 = y[j], y[j + 1]
         ym = 0.5 * (y0 + y1)
         for i in range(n_chord):
-            corners = np.array([[geometry.x_leading_edge(yy) + x * geometry.chord(yy), yy]
-                                for x, yy in ((xi[i], y0), (xi[i + 1], y0), (xi[i + 1], y1),
-                                              (xi[i], y1))])
+            corners = np.array(
+                [
+                    [geometry.x_leading_edge(yy) + x * geometry.chord(yy), yy]
+                    for x, yy in ((xi[i], y0), (xi[i + 1], y0), (xi[i + 1], y1), (xi[i], y1))
+                ]
+            )
             xc = geometry.x_leading_edge(ym) + 0.5 * (xi[i] + xi[i + 1]) * geometry.chord(ym)
             points.append([xc, ym, 0.0])
             x, yy = corners[:, 0], corners[:, 1]
@@ -75,10 +78,10 @@ def pressure_shape(omega: np.ndarray, omega_p: float, shape: str, bandwidth: flo
     w = np.abs(omega)
     if shape == "bandpass":
         z = bandwidth
-        return (2 * z * omega_p * w) ** 2 / ((omega_p ** 2 - w ** 2) ** 2 + (2 * z * omega_p * w) ** 2)
+        return (2 * z * omega_p * w) ** 2 / ((omega_p**2 - w**2) ** 2 + (2 * z * omega_p * w) ** 2)
     if shape == "vonkarman":
         r = w / omega_p
-        return r ** 2 / (1 + 1.2 * r ** 2) ** (11.0 / 6.0)
+        return r**2 / (1 + 1.2 * r**2) ** (11.0 / 6.0)
     raise ValueError(f"buffet shape {shape!r}; allowed: 'bandpass', 'vonkarman'")
 
 
@@ -88,13 +91,20 @@ def _variance_of_shape(omega_p: float, shape: str, bandwidth: float) -> float:
     return float(np.trapezoid(pressure_shape(w, omega_p, shape, bandwidth), w) / np.pi)
 
 
-def synthetic_cross_spectrum(geometry: Geometry, model: SyntheticBuffet, n_chord: int, n_span: int,
-                             airspeed: float, q_dyn: float, omega: np.ndarray) -> CrossSpectrum:
+def synthetic_cross_spectrum(
+    geometry: Geometry,
+    model: SyntheticBuffet,
+    n_chord: int,
+    n_span: int,
+    airspeed: float,
+    q_dyn: float,
+    omega: np.ndarray,
+) -> CrossSpectrum:
     """S_FF of the synthetic buffet model on the key-point grid (module docstring)."""
     points, areas = key_points(geometry, n_chord, n_span)
     omega_p = 2 * np.pi * model.peak_frequency_hz(airspeed)
     sigma_p = model.cp_rms * q_dyn
-    scale = sigma_p ** 2 / _variance_of_shape(omega_p, model.shape, model.bandwidth)
+    scale = sigma_p**2 / _variance_of_shape(omega_p, model.shape, model.bandwidth)
     S_p = scale * pressure_shape(omega, omega_p, model.shape, model.bandwidth)
     dx = points[:, None, 0] - points[None, :, 0]
     dy = points[:, None, 1] - points[None, :, 1]

@@ -22,8 +22,13 @@ PLOT_ENTRIES = ((0, 0), (0, 1), (1, 0), (1, 1))
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``aero`` beyond the common ones."""
-    parser.add_argument("--export", type=Path, default=None, metavar="FILE.npz",
-                        help="write k, Q (DLM), A0, A1, A2, D, E, R, b_ref, V, q_dyn")
+    parser.add_argument(
+        "--export",
+        type=Path,
+        default=None,
+        metavar="FILE.npz",
+        help="write k, Q (DLM), A0, A1, A2, D, E, R, b_ref, V, q_dyn",
+    )
 
 
 def fit_study(model: AeroModel, max_lag: int, use_cache: bool) -> list[dict[str, Any]]:
@@ -35,8 +40,14 @@ def fit_study(model: AeroModel, max_lag: int, use_cache: bool) -> list[dict[str,
     for method, n_lags in lags.items():
         for n_lag in n_lags:
             fit = cached_fit(cfg, table, method, n_lag, r.match_k0, use_cache)
-            rows.append({"method": method, "n_lag": n_lag, "n_states": fit.n_states,
-                         "rel_error": fit.rel_error})
+            rows.append(
+                {
+                    "method": method,
+                    "n_lag": n_lag,
+                    "n_states": fit.n_states,
+                    "rel_error": fit.rel_error,
+                }
+            )
     log.info("aero: fit study over %d fits (%d modes) done", len(rows), n)
     return rows
 
@@ -45,9 +56,23 @@ def export_aero(path: Path, model: AeroModel) -> Path:
     """The tabulated GAFs and the fit in the form of Eq. (21)."""
     a, fit = model.config.aero, model.rfa
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, k=model.table.k, Q=model.table.Q, Q0=model.table.Q0, A0=fit.A0, A1=fit.A1,
-             A2=fit.A2, D=fit.D, E=fit.E, R=np.diag(fit.R), b_ref=model.table.b_ref, V=a.airspeed,
-             q_dyn=a.dynamic_pressure, method=fit.method, n_lag=fit.n_lag)
+    np.savez(
+        path,
+        k=model.table.k,
+        Q=model.table.Q,
+        Q0=model.table.Q0,
+        A0=fit.A0,
+        A1=fit.A1,
+        A2=fit.A2,
+        D=fit.D,
+        E=fit.E,
+        R=np.diag(fit.R),
+        b_ref=model.table.b_ref,
+        V=a.airspeed,
+        q_dyn=a.dynamic_pressure,
+        method=fit.method,
+        n_lag=fit.n_lag,
+    )
     return path
 
 
@@ -75,16 +100,21 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
         "q_dyn_pa": a.dynamic_pressure,
         "n_panels": fin_grid(cfg).n_real,
         "reflection_plane": a.reflection_plane,
-        "rfa": {"method": model.rfa.method, "n_lag": model.rfa.n_lag,
-                "n_states": model.rfa.n_states, "rel_error": model.rfa.rel_error,
-                "lag_roots": [float(g) for g in -model.rfa.R]},
+        "rfa": {
+            "method": model.rfa.method,
+            "n_lag": model.rfa.n_lag,
+            "n_states": model.rfa.n_states,
+            "rel_error": model.rfa.rel_error,
+            "lag_roots": [float(g) for g in -model.rfa.R],
+        },
         "roger": {"n_lag": roger.n_lag, "n_states": roger.n_states, "rel_error": roger.rel_error},
         "flutter_speed_m_s": _speed(sweep.flutter_speed),
         "flutter_frequency_hz": _speed(sweep.flutter_frequency_hz),
         "pk_flutter_speed_m_s": _speed(pk.flutter_speed),
         "divergence_speed_m_s": _speed(sweep.divergence_speed),
-        "static_divergence_speed_m_s": _speed(divergence_speed(model.modal, model.table.Q0,
-                                                               a.air_density)),
+        "static_divergence_speed_m_s": _speed(
+            divergence_speed(model.modal, model.table.Q0, a.air_density)
+        ),
         "sweep_m_s": [a.sweep.v_min, a.sweep.v_max],
         "open_loop_stable": bool(np.all(lam.real < 0)),
         "aeroelastic_frequencies_hz": [round(float(abs(x)) / (2 * np.pi), 4) for x in osc],
@@ -106,11 +136,16 @@ def _plots(out: Path, model: AeroModel, roger, study, sweep, pk) -> list[Path]:
 
     k = model.table.k
     dense = np.geomspace(k.min(), k.max(), 300)
-    fits = {f"minimum state ({model.rfa.n_states} states)": (dense, model.rfa.evaluate(dense)),
-            f"Roger ({roger.n_states} states)": (dense, roger.evaluate(dense))}
+    fits = {
+        f"minimum state ({model.rfa.n_states} states)": (dense, model.rfa.evaluate(dense)),
+        f"Roger ({roger.n_states} states)": (dense, roger.evaluate(dense)),
+    }
     f_max = 1.5 * model.modal.freq_hz.max()
-    return [plot_gaf_fit(out / "gaf_fit.png", k, model.table.Q, fits, PLOT_ENTRIES),
-            plot_rfa_study(out / "rfa_error.png", study),
-            plot_root_locus(out / "root_locus.png", sweep.speeds, sweep.eigenvalues, f_max,
-                            sweep.flutter_speed),
-            plot_vg(out / "vg_pk.png", pk.speeds, pk.p)]
+    return [
+        plot_gaf_fit(out / "gaf_fit.png", k, model.table.Q, fits, PLOT_ENTRIES),
+        plot_rfa_study(out / "rfa_error.png", study),
+        plot_root_locus(
+            out / "root_locus.png", sweep.speeds, sweep.eigenvalues, f_max, sweep.flutter_speed
+        ),
+        plot_vg(out / "vg_pk.png", pk.speeds, pk.p),
+    ]

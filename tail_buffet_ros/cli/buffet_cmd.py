@@ -19,18 +19,35 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``buffet`` beyond the common ones."""
-    parser.add_argument("--export", type=Path, default=None, metavar="FILE.npz",
-                        help="write omega (rad/s), S_FF (target), points, A_w, B_w, C_w")
-    parser.add_argument("--export-psd", type=Path, default=None, metavar="FILE",
-                        help="write the target S_FF in the measured-file format (.npz or .csv)")
+    parser.add_argument(
+        "--export",
+        type=Path,
+        default=None,
+        metavar="FILE.npz",
+        help="write omega (rad/s), S_FF (target), points, A_w, B_w, C_w",
+    )
+    parser.add_argument(
+        "--export-psd",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the target S_FF in the measured-file format (.npz or .csv)",
+    )
 
 
 def export_buffet(path: Path, model: BuffetModel) -> Path:
     """Target spectrum and state space of the buffet loads."""
     path.parent.mkdir(parents=True, exist_ok=True)
     f = model.filters
-    np.savez(path, omega=model.spectrum.omega, S_FF=model.spectrum.S, points=model.spectrum.points,
-             A_w=f.A_w, B_w=f.B_w, C_w=f.C_w)
+    np.savez(
+        path,
+        omega=model.spectrum.omega,
+        S_FF=model.spectrum.S,
+        points=model.spectrum.points,
+        A_w=f.A_w,
+        B_w=f.B_w,
+        C_w=f.C_w,
+    )
     return path
 
 
@@ -53,10 +70,14 @@ def run_buffet(args: argparse.Namespace) -> dict[str, Any]:
     }
     if b.source == "synthetic":
         f_p = b.synthetic.peak_frequency_hz(a.airspeed)
-        summary.update({"peak_frequency_hz": f_p,
-                        "frequency_parameter": b.synthetic.peak_frequency_parameter,
-                        "frequency_parameter_on_fin_chord": f_p * cfg.geometry.mean_chord / a.airspeed,
-                        "cp_rms": b.synthetic.cp_rms})
+        summary.update(
+            {
+                "peak_frequency_hz": f_p,
+                "frequency_parameter": b.synthetic.peak_frequency_parameter,
+                "frequency_parameter_on_fin_chord": f_p * cfg.geometry.mean_chord / a.airspeed,
+                "cp_rms": b.synthetic.cp_rms,
+            }
+        )
     if args.export is not None:
         summary["export"] = str(export_buffet(args.export, model))
     if args.export_psd is not None:
@@ -70,14 +91,29 @@ def run_buffet(args: argparse.Namespace) -> dict[str, Any]:
 def _plots(out: Path, cfg: TailConfig, model: BuffetModel, no_cache: bool) -> list[Path]:
     from ..analysis.plots import plot_pod, plot_spectra
 
-    natural = Structure.from_config(cfg, use_cache=not no_cache).fe.freq_hz[:cfg.modal.n_modes]
+    natural = Structure.from_config(cfg, use_cache=not no_cache).fe.freq_hz[: cfg.modal.n_modes]
     N = model.spectrum.n_points
     pairs = [(0, 1), (0, N // 2), (0, N - 1)]
     s = model.spectrum
-    return [plot_spectra(out / "target_spectra.png", s.omega, s.S, pairs, natural,
-                         title="buffet loads: target cross-PSD"),
-            plot_spectra(out / "filter_fit.png", s.omega, s.S, pairs, natural,
-                         fitted=model.filters.cross_spectrum(s.omega),
-                         title=f"filter fit, error {100 * model.psd_rel_error:.2f} %"),
-            plot_pod(out / "pod_eigenvalues.png", s.omega, model.modes.eigenvalues,
-                     model.modes.energy_share)]
+    return [
+        plot_spectra(
+            out / "target_spectra.png",
+            s.omega,
+            s.S,
+            pairs,
+            natural,
+            title="buffet loads: target cross-PSD",
+        ),
+        plot_spectra(
+            out / "filter_fit.png",
+            s.omega,
+            s.S,
+            pairs,
+            natural,
+            fitted=model.filters.cross_spectrum(s.omega),
+            title=f"filter fit, error {100 * model.psd_rel_error:.2f} %",
+        ),
+        plot_pod(
+            out / "pod_eigenvalues.png", s.omega, model.modes.eigenvalues, model.modes.energy_share
+        ),
+    ]

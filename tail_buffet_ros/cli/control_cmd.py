@@ -11,14 +11,25 @@ from typing import Any
 import numpy as np
 
 from ..control_design.performance import close_loop
-from ..control_design.pipeline import (ControlProblem, control_problem, loop_margins, spillover_check,
-                                       tuned_controller)
+from ..control_design.pipeline import (
+    ControlProblem,
+    control_problem,
+    loop_margins,
+    spillover_check,
+    tuned_controller,
+)
 from ..control_design.synthesis import CONTROLLERS, Controller
 from ..control_design.tuning import Tuned
 from ..io.config import TailConfig
 from ..simulation.fast import WindowedLoop
-from ..simulation.integrate import (discrete_loop, discretize_controller, discretize_plant,
-                                    displacement_psd, loop_statistics, white_noise)
+from ..simulation.integrate import (
+    discrete_loop,
+    discretize_controller,
+    discretize_plant,
+    displacement_psd,
+    loop_statistics,
+    white_noise,
+)
 
 log = logging.getLogger(__name__)
 
@@ -31,19 +42,39 @@ def _with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
 
 def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``design``."""
-    parser.add_argument("--controller", choices=CONTROLLERS, default=None,
-                        help="controller (default: control.controller of the config)")
-    parser.add_argument("--export", type=Path, default=None, metavar="FILE.npz|FILE.mat",
-                        help="write the plant (A, B_u, B_w, C_y, C_A) and the controller")
+    parser.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default=None,
+        help="controller (default: control.controller of the config)",
+    )
+    parser.add_argument(
+        "--export",
+        type=Path,
+        default=None,
+        metavar="FILE.npz|FILE.mat",
+        help="write the plant (A, B_u, B_w, C_y, C_A) and the controller",
+    )
 
 
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``simulate``."""
-    parser.add_argument("--controller", choices=CONTROLLERS, default=None,
-                        help="controller (default: control.controller of the config)")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="simulated seconds (default: simulation.duration_s)")
-    parser.add_argument("--seed", type=int, default=None, help="noise seed (default: simulation.seed)")
+    parser.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default=None,
+        help="controller (default: control.controller of the config)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: simulation.duration_s)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=None, help="noise seed (default: simulation.seed)"
+    )
 
 
 def controller_arrays(ctrl: Controller) -> dict[str, np.ndarray]:
@@ -56,12 +87,18 @@ def controller_arrays(ctrl: Controller) -> dict[str, np.ndarray]:
 def export_design(path: Path, problem: ControlProblem, tuned: Tuned) -> Path:
     """Plant and controller as ``.npz`` or MATLAB ``.mat``."""
     p = problem.plant
-    arrays = {"A": p.A, "B_u": p.B_u, "B_w": p.B_w, "C_y": p.C_y, "C_A": p.C_A,
-              **controller_arrays(tuned.controller),
-              "closed_loop_eigenvalues": close_loop(p, tuned.controller).eigenvalues,
-              "rho": np.atleast_1d(tuned.controller.rho or 0.0),
-              "controller": np.array(tuned.controller.name),
-              "full_state": np.array(tuned.controller.full_state)}
+    arrays = {
+        "A": p.A,
+        "B_u": p.B_u,
+        "B_w": p.B_w,
+        "C_y": p.C_y,
+        "C_A": p.C_A,
+        **controller_arrays(tuned.controller),
+        "closed_loop_eigenvalues": close_loop(p, tuned.controller).eigenvalues,
+        "rho": np.atleast_1d(tuned.controller.rho or 0.0),
+        "controller": np.array(tuned.controller.name),
+        "full_state": np.array(tuned.controller.full_state),
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix == ".mat":
         import scipy.io
@@ -76,20 +113,22 @@ def design_summary(problem: ControlProblem, tuned: Tuned, limit: float) -> dict[
     """Reduction, voltages, stability and delay margin of one tuned design."""
     lam = close_loop(problem.plant, tuned.controller).eigenvalues
     osc = lam[lam.imag > 0]
-    least = osc[np.argsort(-osc.real / np.abs(osc))][:8]      # smallest damping ratios first
-    return {"controller": tuned.controller.name,
-            "rho": tuned.controller.rho,
-            "lyapunov_rms_open": problem.rms_open,
-            "lyapunov_rms_closed": tuned.stats.rms_A,
-            "reduction_pct": 100 * tuned.reduction,
-            "max_3sigma_voltage": 3 * tuned.stats.max_rms_V,
-            "voltage_limit": limit,
-            "meets_voltage_limit": bool(3 * tuned.stats.max_rms_V <= limit * (1 + 1e-9)),
-            **loop_margins(problem, tuned),
-            "n_closed_loop_eigenvalues": int(lam.size),
-            "least_damped_eigenvalues": [[float(z.real), float(z.imag)] for z in least],
-            "least_damped_frequencies_hz": [float(abs(z.imag)) / (2 * np.pi) for z in least],
-            "least_damped_ratios": [float(-z.real / abs(z)) for z in least]}
+    least = osc[np.argsort(-osc.real / np.abs(osc))][:8]  # smallest damping ratios first
+    return {
+        "controller": tuned.controller.name,
+        "rho": tuned.controller.rho,
+        "lyapunov_rms_open": problem.rms_open,
+        "lyapunov_rms_closed": tuned.stats.rms_A,
+        "reduction_pct": 100 * tuned.reduction,
+        "max_3sigma_voltage": 3 * tuned.stats.max_rms_V,
+        "voltage_limit": limit,
+        "meets_voltage_limit": bool(3 * tuned.stats.max_rms_V <= limit * (1 + 1e-9)),
+        **loop_margins(problem, tuned),
+        "n_closed_loop_eigenvalues": int(lam.size),
+        "least_damped_eigenvalues": [[float(z.real), float(z.imag)] for z in least],
+        "least_damped_frequencies_hz": [float(abs(z.imag)) / (2 * np.pi) for z in least],
+        "least_damped_ratios": [float(-z.real / abs(z)) for z in least],
+    }
 
 
 def run_design(args: argparse.Namespace) -> dict[str, Any]:
@@ -111,11 +150,17 @@ def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem, use_cache
     """Trade-off curves of every controller (reduction against 3-sigma voltage)."""
     from ..analysis.plots import plot_tradeoff
 
-    curves = {name: tuned_controller(cfg, problem, name, use_cache) for name in CONTROLLERS
-              if name != "off"}
-    return plot_tradeoff(out / "tradeoff.png", {n: t.curve for n, t in curves.items()},
-                         {n: (100 * t.reduction, 3 * t.stats.max_rms_V) for n, t in curves.items()},
-                         cfg.control.voltage_limit)
+    curves = {
+        name: tuned_controller(cfg, problem, name, use_cache)
+        for name in CONTROLLERS
+        if name != "off"
+    }
+    return plot_tradeoff(
+        out / "tradeoff.png",
+        {n: t.curve for n, t in curves.items()},
+        {n: (100 * t.reduction, 3 * t.stats.max_rms_V) for n, t in curves.items()},
+        cfg.control.voltage_limit,
+    )
 
 
 def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
@@ -137,7 +182,7 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     for label, t in (("open", off), ("closed", tuned)):
         dplant = discretize_plant(problem.plant, t.controller, dt)
         dctrl = discretize_controller(t.controller, dt)
-        xi = white_noise(seed, n_steps, dplant.L.shape[1])      # the same sequence for both
+        xi = white_noise(seed, n_steps, dplant.L.shape[1])  # the same sequence for both
         loops[label] = discrete_loop(dplant, dctrl, s.delay_samples)
         results[label] = WindowedLoop(loops[label]).run(xi, limit)
     rms = {k: float(np.sqrt(np.mean(r.z_A[settle:] ** 2))) for k, r in results.items()}
@@ -148,11 +193,15 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     closed = results["closed"]
     summary: dict[str, Any] = {
         "controller": tuned.controller.name,
-        "duration_s": duration, "seed": seed, "rate_hz": s.rate_hz,
+        "duration_s": duration,
+        "seed": seed,
+        "rate_hz": s.rate_hz,
         "delay_samples": s.delay_samples,
-        "rms_open": rms["open"], "rms_closed": rms["closed"],
+        "rms_open": rms["open"],
+        "rms_closed": rms["closed"],
         "reduction_pct": 100 * (1 - rms["closed"] / rms["open"]),
-        "lyapunov_rms_open": lyap["open"][1], "lyapunov_rms_closed": lyap["closed"][1],
+        "lyapunov_rms_open": lyap["open"][1],
+        "lyapunov_rms_closed": lyap["closed"][1],
         "lyapunov_reduction_pct": 100 * (1 - lyap["closed"][1] / lyap["open"][1]),
         "first_mode_psd_peak_reduction_pct": 100 * (1 - peak["closed"] / peak["open"]),
         "max_abs_voltage": float(np.max(np.abs(closed.V))),
@@ -164,8 +213,9 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     }
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        summary["artifacts"] = [str(p) for p in _simulation_plots(args.out, problem, results, loops,
-                                                                   dt, settle)]
+        summary["artifacts"] = [
+            str(p) for p in _simulation_plots(args.out, problem, results, loops, dt, settle)
+        ]
     return summary
 
 
@@ -175,9 +225,18 @@ def _simulation_plots(out: Path, problem, results, loops, dt, settle) -> list[Pa
     f = np.linspace(0.5, min(0.45 / dt, 200.0), 800)
     exact = {k: displacement_psd(loop, f, dt) for k, loop in loops.items()}
     t = np.arange(len(results["open"].z_A)) * dt
-    return [plot_displacement(out / "displacement_A.png", t, results["open"].z_A,
-                              results["closed"].z_A),
-            plot_voltages(out / "voltages.png", t, results["closed"].V),
-            plot_psd_open_closed(out / "psd_A.png", results["open"].z_A[settle:],
-                                 results["closed"].z_A[settle:], dt, f, exact,
-                                 problem.plant.freq_hz)]
+    return [
+        plot_displacement(
+            out / "displacement_A.png", t, results["open"].z_A, results["closed"].z_A
+        ),
+        plot_voltages(out / "voltages.png", t, results["closed"].V),
+        plot_psd_open_closed(
+            out / "psd_A.png",
+            results["open"].z_A[settle:],
+            results["closed"].z_A[settle:],
+            dt,
+            f,
+            exact,
+            problem.plant.freq_hz,
+        ),
+    ]

@@ -21,18 +21,36 @@ from . import aero_cmd, buffet_cmd, control_cmd, model_cmd, placement_cmd
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
 COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None] | None]] = {
-    "model": ("structural FE model with piezo patches and its modal reduction (Eqs. 1-17)",
-              model_cmd.run_model, None),
-    "aero": ("doublet-lattice GAFs, minimum-state fit, aeroelastic state space, flutter "
-             "(Eqs. 18-30)", aero_cmd.run_aero, aero_cmd.add_arguments),
-    "buffet": ("buffet cross-PSD, POD and colorizing filters as a white-noise state space "
-               "(Eqs. 31-53)", buffet_cmd.run_buffet, buffet_cmd.add_arguments),
-    "design": ("tune a controller to the voltage limit; eigenvalues, delay margin, export "
-               "(Eqs. 54-63)", control_cmd.run_design, control_cmd.add_design_arguments),
-    "simulate": ("open- and closed-loop simulation with the same buffet noise (Figs. 8-11)",
-                 control_cmd.run_simulate, control_cmd.add_simulate_arguments),
-    "placement": ("greedy velocity-sensor placement for the best static output feedback",
-                  placement_cmd.run_placement, placement_cmd.add_arguments),
+    "model": (
+        "structural FE model with piezo patches and its modal reduction (Eqs. 1-17)",
+        model_cmd.run_model,
+        None,
+    ),
+    "aero": (
+        "doublet-lattice GAFs, minimum-state fit, aeroelastic state space, flutter (Eqs. 18-30)",
+        aero_cmd.run_aero,
+        aero_cmd.add_arguments,
+    ),
+    "buffet": (
+        "buffet cross-PSD, POD and colorizing filters as a white-noise state space (Eqs. 31-53)",
+        buffet_cmd.run_buffet,
+        buffet_cmd.add_arguments,
+    ),
+    "design": (
+        "tune a controller to the voltage limit; eigenvalues, delay margin, export (Eqs. 54-63)",
+        control_cmd.run_design,
+        control_cmd.add_design_arguments,
+    ),
+    "simulate": (
+        "open- and closed-loop simulation with the same buffet noise (Figs. 8-11)",
+        control_cmd.run_simulate,
+        control_cmd.add_simulate_arguments,
+    ),
+    "placement": (
+        "greedy velocity-sensor placement for the best static output feedback",
+        placement_cmd.run_placement,
+        placement_cmd.add_arguments,
+    ),
 }
 
 
@@ -42,11 +60,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (help_text, _, add_arguments) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--config", type=Path, default=None,
-                       help="tail YAML (default: the packaged config/tail_buffet.yaml)")
+        p.add_argument(
+            "--config",
+            type=Path,
+            default=None,
+            help="tail YAML (default: the packaged config/tail_buffet.yaml)",
+        )
         p.add_argument("--out", type=Path, default=None, help="folder for artifacts (npz, png)")
-        p.add_argument("--json", action="store_true",
-                       help="print one JSON summary object on stdout (and nothing else)")
+        p.add_argument(
+            "--json",
+            action="store_true",
+            help="print one JSON summary object on stdout (and nothing else)",
+        )
         p.add_argument("--no-cache", action="store_true", help="rebuild, ignoring cached models")
         p.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
         if add_arguments is not None:
@@ -57,8 +82,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tail-buffet``; returns the process exit code."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr,
-                        format="%(message)s")
+    logging.basicConfig(
+        level=logging.WARNING if args.quiet else logging.INFO,
+        stream=sys.stderr,
+        format="%(message)s",
+    )
     logging.getLogger("skfem").setLevel(logging.WARNING)
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
     try:

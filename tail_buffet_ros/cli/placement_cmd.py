@@ -16,23 +16,37 @@ from .model_cmd import planform_outline
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``placement``."""
     parser.add_argument("--n-sensors", type=int, default=4, help="sensors to place (default 4)")
-    parser.add_argument("--chord-fractions", type=float, nargs="+", default=[0.15, 0.5, 0.85],
-                        help="candidate chord fractions (default 0.15 0.5 0.85)")
-    parser.add_argument("--span-fractions", type=float, nargs="+", default=[0.4, 0.6, 0.8, 1.0],
-                        help="candidate span fractions (default 0.4 0.6 0.8 1.0)")
+    parser.add_argument(
+        "--chord-fractions",
+        type=float,
+        nargs="+",
+        default=[0.15, 0.5, 0.85],
+        help="candidate chord fractions (default 0.15 0.5 0.85)",
+    )
+    parser.add_argument(
+        "--span-fractions",
+        type=float,
+        nargs="+",
+        default=[0.4, 0.6, 0.8, 1.0],
+        help="candidate span fractions (default 0.4 0.6 0.8 1.0)",
+    )
 
 
 def run_placement(args: argparse.Namespace) -> dict[str, Any]:
     """Run the greedy study and compare with the config's sensors."""
     cfg = args.tail
-    for name, values in (("--chord-fractions", args.chord_fractions),
-                         ("--span-fractions", args.span_fractions)):
+    for name, values in (
+        ("--chord-fractions", args.chord_fractions),
+        ("--span-fractions", args.span_fractions),
+    ):
         if not all(0.0 <= v <= 1.0 for v in values):
             raise ValueError(f"{name} {values}; allowed: fractions from 0 to 1")
     candidates = candidate_points(cfg, tuple(args.chord_fractions), tuple(args.span_fractions))
     if not 1 <= args.n_sensors <= len(candidates):
-        raise ValueError(f"--n-sensors {args.n_sensors}; allowed: 1 to {len(candidates)} "
-                         f"(the number of candidates)")
+        raise ValueError(
+            f"--n-sensors {args.n_sensors}; allowed: 1 to {len(candidates)} "
+            f"(the number of candidates)"
+        )
     problem = control_problem(cfg, use_cache=not args.no_cache)
     steps = greedy_placement(problem, cfg, candidates, args.n_sensors)
     current = np.array([[p.x, p.y] for p in cfg.sensors])
@@ -48,8 +62,15 @@ def run_placement(args: argparse.Namespace) -> dict[str, Any]:
 
         args.out.mkdir(parents=True, exist_ok=True)
         first = np.array([r for _, r in steps[0].candidates])
-        path = plot_placement(args.out / "placement.png", planform_outline(cfg),
-                              [patch_corners(cfg, j) for j in range(len(cfg.patches))], candidates,
-                              first, [s.point for s in steps], [s.reduction for s in steps], current)
+        path = plot_placement(
+            args.out / "placement.png",
+            planform_outline(cfg),
+            [patch_corners(cfg, j) for j in range(len(cfg.patches))],
+            candidates,
+            first,
+            [s.point for s in steps],
+            [s.reduction for s in steps],
+            current,
+        )
         summary["artifacts"] = [str(path)]
     return summary

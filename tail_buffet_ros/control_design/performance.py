@@ -40,12 +40,21 @@ def close_loop(plant: Plant, controller: Controller) -> ClosedLoop:
     C = measurement(plant, controller)
     A, B = plant.A, plant.B_u
     nc = controller.Ac.shape[0]
-    A_cl = np.block([[A + B @ controller.Dc @ C, B @ controller.Cc],
-                     [controller.Bc @ C, controller.Ac]]) if nc else A + B @ controller.Dc @ C
+    A_cl = (
+        np.block(
+            [[A + B @ controller.Dc @ C, B @ controller.Cc], [controller.Bc @ C, controller.Ac]]
+        )
+        if nc
+        else A + B @ controller.Dc @ C
+    )
     pad = np.zeros((nc, plant.B_w.shape[1]))
     C_V = np.hstack([controller.Dc @ C, controller.Cc])
-    return ClosedLoop(A=A_cl, B_w=np.vstack([plant.B_w, pad]),
-                      C_A=np.hstack([plant.C_A, np.zeros((1, nc))]), C_V=C_V)
+    return ClosedLoop(
+        A=A_cl,
+        B_w=np.vstack([plant.B_w, pad]),
+        C_A=np.hstack([plant.C_A, np.zeros((1, nc))]),
+        C_V=C_V,
+    )
 
 
 @dataclass(frozen=True)
@@ -82,7 +91,9 @@ def loop_frequency_response(plant: Plant, controller: Controller, omega: np.ndar
         Kc = controller.Dc.astype(complex)
         if controller.Ac.shape[0]:
             nc = controller.Ac.shape[0]
-            Kc = Kc + controller.Cc @ np.linalg.solve(1j * w * np.eye(nc) - controller.Ac, controller.Bc)
+            Kc = Kc + controller.Cc @ np.linalg.solve(
+                1j * w * np.eye(nc) - controller.Ac, controller.Bc
+            )
         out.append(Kc @ G)
     return np.array(out)
 

@@ -30,8 +30,9 @@ class ControlProblem:
     rms_open: float
 
 
-def control_problem(config: TailConfig, n_modes: int | None = None,
-                    use_cache: bool = True) -> ControlProblem:
+def control_problem(
+    config: TailConfig, n_modes: int | None = None, use_cache: bool = True
+) -> ControlProblem:
     """Build the models and the plant (Eqs. 54-58) of ``config``."""
     aero = build_aero_model(config, n_modes=n_modes, use_cache=use_cache)
     buffet = build_buffet_model(config, use_cache=use_cache)
@@ -41,49 +42,99 @@ def control_problem(config: TailConfig, n_modes: int | None = None,
 
 
 #: Config sections that define a tuned design.
-DESIGN_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches", "sensors", "monitor",
-                   "damping", "modal", "aero", "buffet", "control")
+DESIGN_SECTIONS = (
+    "geometry",
+    "material",
+    "mesh",
+    "piezo",
+    "patches",
+    "sensors",
+    "monitor",
+    "damping",
+    "modal",
+    "aero",
+    "buffet",
+    "control",
+)
 DESIGN_SCHEMA = "design-2"
 
 
 def _save_tuned(key: str, tuned: Tuned) -> None:
     c, st = tuned.controller, tuned.stats
-    cache.save("design", key, {
-        "name": np.array(c.name), "Ac": c.Ac, "Bc": c.Bc, "Cc": c.Cc, "Dc": c.Dc,
-        "full_state": np.array(c.full_state), "rho": np.array(c.rho),
-        "stable": np.array(st.stable), "rms_A": np.array(st.rms_A), "rms_V": st.rms_V,
-        "reduction": np.array(tuned.reduction), "feasible": np.array(tuned.feasible),
-        "curve": np.array([[p.rho, p.stable, p.reduction, p.max_rms_V] for p in tuned.curve]).reshape(-1, 4)})
+    cache.save(
+        "design",
+        key,
+        {
+            "name": np.array(c.name),
+            "Ac": c.Ac,
+            "Bc": c.Bc,
+            "Cc": c.Cc,
+            "Dc": c.Dc,
+            "full_state": np.array(c.full_state),
+            "rho": np.array(c.rho),
+            "stable": np.array(st.stable),
+            "rms_A": np.array(st.rms_A),
+            "rms_V": st.rms_V,
+            "reduction": np.array(tuned.reduction),
+            "feasible": np.array(tuned.feasible),
+            "curve": np.array(
+                [[p.rho, p.stable, p.reduction, p.max_rms_V] for p in tuned.curve]
+            ).reshape(-1, 4),
+        },
+    )
 
 
 def _load_tuned(hit: dict) -> Tuned:
-    ctrl = Controller(name=str(hit["name"]), Ac=hit["Ac"], Bc=hit["Bc"], Cc=hit["Cc"], Dc=hit["Dc"],
-                      full_state=bool(hit["full_state"]), rho=float(hit["rho"]))
+    ctrl = Controller(
+        name=str(hit["name"]),
+        Ac=hit["Ac"],
+        Bc=hit["Bc"],
+        Cc=hit["Cc"],
+        Dc=hit["Dc"],
+        full_state=bool(hit["full_state"]),
+        rho=float(hit["rho"]),
+    )
     stats = Statistics(bool(hit["stable"]), float(hit["rms_A"]), hit["rms_V"])
-    curve = [TradeoffPoint(float(r), bool(s), float(red), float(v)) for r, s, red, v in hit["curve"]]
+    curve = [
+        TradeoffPoint(float(r), bool(s), float(red), float(v)) for r, s, red, v in hit["curve"]
+    ]
     return Tuned(ctrl, stats, float(hit["reduction"]), curve, bool(hit["feasible"]))
 
 
-def tuned_controller(config: TailConfig, problem: ControlProblem, name: str | None = None,
-                     use_cache: bool = True) -> Tuned:
+def tuned_controller(
+    config: TailConfig, problem: ControlProblem, name: str | None = None, use_cache: bool = True
+) -> Tuned:
     """The configured controller, tuned to the voltage limit (cached by the defining sections)."""
     c = config.control
     name = name or c.controller
     if name == "off":
         ctrl = design(problem.plant, "off", 1.0)
         return Tuned(ctrl, statistics(close_loop(problem.plant, ctrl)), 0.0)
-    key = section_hash(config, DESIGN_SECTIONS,
-                       f"{DESIGN_SCHEMA}|{name}|{problem.plant.n_modes}|{__version__}")
+    key = section_hash(
+        config, DESIGN_SECTIONS, f"{DESIGN_SCHEMA}|{name}|{problem.plant.n_modes}|{__version__}"
+    )
     hit = cache.load("design", key) if use_cache else None
     if hit is not None:
         return _load_tuned(hit)
-    tuned = tune(problem.plant, name, c.voltage_limit, c.rho_grid.values(), c.sensor_noise,
-                 problem.rms_open, hsv_tolerance=c.lqg_hsv_tolerance)
+    tuned = tune(
+        problem.plant,
+        name,
+        c.voltage_limit,
+        c.rho_grid.values(),
+        c.sensor_noise,
+        problem.rms_open,
+        hsv_tolerance=c.lqg_hsv_tolerance,
+    )
     if use_cache:
         _save_tuned(key, tuned)
-    log.info("control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",
-             name, tuned.controller.rho, 100 * tuned.reduction, 3 * tuned.stats.max_rms_V,
-             "" if tuned.feasible else " (no design met the voltage limit)")
+    log.info(
+        "control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",
+        name,
+        tuned.controller.rho,
+        100 * tuned.reduction,
+        3 * tuned.stats.max_rms_V,
+        "" if tuned.feasible else " (no design met the voltage limit)",
+    )
     return tuned
 
 
@@ -91,13 +142,16 @@ def loop_margins(problem: ControlProblem, tuned: Tuned) -> dict[str, object]:
     """Closed-loop eigenvalues, stability and delay margin of a design."""
     loop = close_loop(problem.plant, tuned.controller)
     lam = loop.eigenvalues
-    return {"closed_loop_stable": loop.stable,
-            "max_real_eigenvalue": float(np.max(lam.real)),
-            "delay_margin_s": delay_margin(problem.plant, tuned.controller)}
+    return {
+        "closed_loop_stable": loop.stable,
+        "max_real_eigenvalue": float(np.max(lam.real)),
+        "delay_margin_s": delay_margin(problem.plant, tuned.controller),
+    }
 
 
-def spillover_check(config: TailConfig, tuned: Tuned, factor: int = 2,
-                    use_cache: bool = True) -> dict[str, object]:
+def spillover_check(
+    config: TailConfig, tuned: Tuned, factor: int = 2, use_cache: bool = True
+) -> dict[str, object]:
     """The design on a plant with ``factor`` times as many structural modes (same aerodynamic and
     buffet models, fitted for those modes): stability and performance there.
 
@@ -107,13 +161,21 @@ def spillover_check(config: TailConfig, tuned: Tuned, factor: int = 2,
     if tuned.controller.full_state:
         return {"n_modes": n_big, "evaluated": False, "reason": "full-state controller"}
     if n_big > config.modal.n_modes_computed:
-        return {"n_modes": n_big, "evaluated": False,
-                "reason": f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}"}
+        return {
+            "n_modes": n_big,
+            "evaluated": False,
+            "reason": f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}",
+        }
     big = control_problem(config, n_modes=n_big, use_cache=use_cache)
     loop = close_loop(big.plant, tuned.controller)
     st = statistics(loop)
-    return {"n_modes": n_big, "evaluated": True, "stable": loop.stable,
-            "max_real_eigenvalue": float(np.max(loop.eigenvalues.real)),
-            "rms_open": big.rms_open, "rms_closed": st.rms_A,
-            "reduction_pct": 100 * (1 - st.rms_A / big.rms_open) if st.stable else None,
-            "max_3sigma_voltage": 3 * st.max_rms_V if st.stable else None}
+    return {
+        "n_modes": n_big,
+        "evaluated": True,
+        "stable": loop.stable,
+        "max_real_eigenvalue": float(np.max(loop.eigenvalues.real)),
+        "rms_open": big.rms_open,
+        "rms_closed": st.rms_A,
+        "reduction_pct": 100 * (1 - st.rms_A / big.rms_open) if st.stable else None,
+        "max_3sigma_voltage": 3 * st.max_rms_V if st.stable else None,
+    }

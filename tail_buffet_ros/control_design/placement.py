@@ -22,8 +22,9 @@ from .tuning import tune
 log = logging.getLogger(__name__)
 
 
-def candidate_points(config: TailConfig, chord_fractions=(0.15, 0.5, 0.85),
-                     span_fractions=(0.4, 0.6, 0.8, 1.0)) -> np.ndarray:
+def candidate_points(
+    config: TailConfig, chord_fractions=(0.15, 0.5, 0.85), span_fractions=(0.4, 0.6, 0.8, 1.0)
+) -> np.ndarray:
     """(n, 2) planform points on a (chord fraction, span fraction) grid."""
     g = config.geometry
     pts = []
@@ -39,7 +40,7 @@ def with_sensors(problem: ControlProblem, xy: np.ndarray) -> Plant:
     n = problem.plant.n_modes
     w, _ = problem.aero.structure.mode_shapes_at(xy, n)
     C_y = np.zeros((len(xy), problem.plant.n_states))
-    C_y[:, n:2 * n] = w
+    C_y[:, n : 2 * n] = w
     return dataclasses.replace(problem.plant, C_y=C_y)
 
 
@@ -52,17 +53,30 @@ class PlacementStep:
     candidates: list[tuple[tuple[float, float], float]]
 
 
-def reduction_with(problem: ControlProblem, config: TailConfig, xy: np.ndarray,
-                   rho_grid: np.ndarray) -> float:
+def reduction_with(
+    problem: ControlProblem, config: TailConfig, xy: np.ndarray, rho_grid: np.ndarray
+) -> float:
     """Tuned ``sof`` rms reduction at A with sensors at ``xy``."""
     plant = with_sensors(problem, xy)
-    tuned = tune(plant, "sof", config.control.voltage_limit, rho_grid, config.control.sensor_noise,
-                 problem.rms_open, refine=6)
+    tuned = tune(
+        plant,
+        "sof",
+        config.control.voltage_limit,
+        rho_grid,
+        config.control.sensor_noise,
+        problem.rms_open,
+        refine=6,
+    )
     return float(tuned.reduction) if tuned.feasible else float("nan")
 
 
-def greedy_placement(problem: ControlProblem, config: TailConfig, candidates: np.ndarray,
-                     n_sensors: int = 4, rho_grid: np.ndarray | None = None) -> list[PlacementStep]:
+def greedy_placement(
+    problem: ControlProblem,
+    config: TailConfig,
+    candidates: np.ndarray,
+    n_sensors: int = 4,
+    rho_grid: np.ndarray | None = None,
+) -> list[PlacementStep]:
     """Forward greedy selection of ``n_sensors`` candidate points."""
     rho_grid = np.geomspace(1e-12, 1e-9, 7) if rho_grid is None else rho_grid
     chosen: list[int] = []
@@ -76,8 +90,17 @@ def greedy_placement(problem: ControlProblem, config: TailConfig, candidates: np
             scores.append((i, red))
         best_i, best_red = max(scores, key=lambda s: -np.inf if np.isnan(s[1]) else s[1])
         chosen.append(best_i)
-        steps.append(PlacementStep(point=tuple(map(float, candidates[best_i])), reduction=best_red,
-                                   candidates=[(tuple(map(float, candidates[i])), r) for i, r in scores]))
-        log.info("placement: sensor %d at (%.3f, %.3f) m: sof reduction %.1f %%", round_ + 1,
-                 *candidates[best_i], 100 * best_red)
+        steps.append(
+            PlacementStep(
+                point=tuple(map(float, candidates[best_i])),
+                reduction=best_red,
+                candidates=[(tuple(map(float, candidates[i])), r) for i, r in scores],
+            )
+        )
+        log.info(
+            "placement: sensor %d at (%.3f, %.3f) m: sof reduction %.1f %%",
+            round_ + 1,
+            *candidates[best_i],
+            100 * best_red,
+        )
     return steps

@@ -48,10 +48,10 @@ def build_plant(aero: AeroModel, buffet: BuffetModel, airspeed: float | None = N
     n = aero.modal.n_modes
     phi_k, _ = aero.structure.mode_shapes_at(buffet.spectrum.points[:, :2], n)
     n_a, n_w = sys.A.shape[0], buffet.n_states
-    A_w, B_wf, C_w = buffet.filters.scaled()                     # well-scaled X_w coordinates
+    A_w, B_wf, C_w = buffet.filters.scaled()  # well-scaled X_w coordinates
     A = np.zeros((n_a + n_w, n_a + n_w))
     A[:n_a, :n_a] = sys.A
-    A[:n_a, n_a:] = sys.B_F @ phi_k.T @ C_w                      # D_a Phi^T C_w
+    A[:n_a, n_a:] = sys.B_F @ phi_k.T @ C_w  # D_a Phi^T C_w
     A[n_a:, n_a:] = A_w
     B_u = np.vstack([sys.B_V, np.zeros((n_w, sys.B_V.shape[1]))])
     B_w = np.vstack([np.zeros((n_a, B_wf.shape[1])), B_wf])
@@ -59,7 +59,18 @@ def build_plant(aero: AeroModel, buffet: BuffetModel, airspeed: float | None = N
     C_y = np.hstack([sys.C_sensor, np.zeros((sys.C_sensor.shape[0], n_w))])
     C_A = np.hstack([sys.C_monitor, pad])
     # z_A'' = C_monitor q'' and q'' is the second block row of X' (Eq. 23).
-    C_acc = aero.modal.C_monitor @ A[n:2 * n]
-    D_acc = aero.modal.C_monitor @ B_u[n:2 * n]
-    return Plant(A=A, B_u=B_u, B_w=B_w, C_y=C_y, C_A=C_A, C_acc=C_acc, D_acc=D_acc, n_modes=n,
-                 n_aero_states=n_a, n_buffet_states=n_w, freq_hz=aero.modal.freq_hz)
+    C_acc = aero.modal.C_monitor @ A[n : 2 * n]
+    D_acc = aero.modal.C_monitor @ B_u[n : 2 * n]
+    return Plant(
+        A=A,
+        B_u=B_u,
+        B_w=B_w,
+        C_y=C_y,
+        C_A=C_A,
+        C_acc=C_acc,
+        D_acc=D_acc,
+        n_modes=n,
+        n_aero_states=n_a,
+        n_buffet_states=n_w,
+        freq_hz=aero.modal.freq_hz,
+    )

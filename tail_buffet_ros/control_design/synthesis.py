@@ -60,12 +60,20 @@ class Controller:
         return -self.Dc
 
 
-def static_controller(name: str, K: np.ndarray, full_state: bool = False,
-                      rho: float | None = None) -> Controller:
+def static_controller(
+    name: str, K: np.ndarray, full_state: bool = False, rho: float | None = None
+) -> Controller:
     """V = -K y as a :class:`Controller`."""
     m, p = K.shape
-    return Controller(name=name, Ac=np.zeros((0, 0)), Bc=np.zeros((0, p)), Cc=np.zeros((m, 0)),
-                      Dc=-K, full_state=full_state, rho=rho)
+    return Controller(
+        name=name,
+        Ac=np.zeros((0, 0)),
+        Bc=np.zeros((0, p)),
+        Cc=np.zeros((m, 0)),
+        Dc=-K,
+        full_state=full_state,
+        rho=rho,
+    )
 
 
 def measurement(plant: Plant, controller: Controller) -> np.ndarray:
@@ -114,8 +122,9 @@ def lq_cost(plant: Plant, K: np.ndarray, rho: float, C: np.ndarray | None = None
     return float(np.trace(Q @ X) + np.trace(R @ K @ C @ X @ C.T @ K.T))
 
 
-def sof_gain(plant: Plant, rho: float, K0: np.ndarray, max_iter: int = 200,
-             tol: float = 1e-7) -> np.ndarray:
+def sof_gain(
+    plant: Plant, rho: float, K0: np.ndarray, max_iter: int = 200, tol: float = 1e-7
+) -> np.ndarray:
     """Levine-Athans optimal static output feedback from the stabilising gain ``K0``.
 
     Necessary conditions with X0 = B_w B_w^T (the buffet excitation):
@@ -154,16 +163,18 @@ def sof_gain(plant: Plant, rho: float, K0: np.ndarray, max_iter: int = 200,
     return K
 
 
-def lqg_controller(plant: Plant, rho: float, sensor_noise: float,
-                   hsv_tolerance: float = 0.0) -> Controller:
+def lqg_controller(
+    plant: Plant, rho: float, sensor_noise: float, hsv_tolerance: float = 0.0
+) -> Controller:
     """Kalman filter on the sensors plus the LQR gain, as x_c' = A_c x_c + B_c y, V = C_c x_c.
 
     With ``hsv_tolerance`` > 0 (and a stable A_c) the controller is balanced and truncated.
     """
     F, _ = lqr_gain(plant, rho)
     n_y = plant.C_y.shape[0]
-    L, _, _ = control.lqe(plant.A, plant.B_w, plant.C_y, np.eye(plant.B_w.shape[1]),
-                          sensor_noise * np.eye(n_y))
+    L, _, _ = control.lqe(
+        plant.A, plant.B_w, plant.C_y, np.eye(plant.B_w.shape[1]), sensor_noise * np.eye(n_y)
+    )
     L = np.asarray(L)
     Ac = plant.A - plant.B_u @ F - L @ plant.C_y
     Dc = np.zeros((F.shape[0], n_y))
@@ -173,13 +184,25 @@ def lqg_controller(plant: Plant, rho: float, sensor_noise: float,
         order = int(np.sum(hsv > hsv_tolerance * hsv[0]))
         if order < Ac.shape[0]:
             red = control.balred(full, order, method="truncate")
-            return Controller(name="lqg", Ac=np.asarray(red.A), Bc=np.asarray(red.B),
-                              Cc=np.asarray(red.C), Dc=np.asarray(red.D), rho=rho)
+            return Controller(
+                name="lqg",
+                Ac=np.asarray(red.A),
+                Bc=np.asarray(red.B),
+                Cc=np.asarray(red.C),
+                Dc=np.asarray(red.D),
+                rho=rho,
+            )
     return Controller(name="lqg", Ac=Ac, Bc=L, Cc=-F, Dc=Dc, rho=rho)
 
 
-def design(plant: Plant, name: str, rho: float, sensor_noise: float = 1e-7,
-           sof_start: np.ndarray | None = None, hsv_tolerance: float = 0.0) -> Controller:
+def design(
+    plant: Plant,
+    name: str,
+    rho: float,
+    sensor_noise: float = 1e-7,
+    sof_start: np.ndarray | None = None,
+    hsv_tolerance: float = 0.0,
+) -> Controller:
     """One controller of :data:`CONTROLLERS` at weight ``rho``."""
     if name == "off":
         return static_controller("off", np.zeros((plant.B_u.shape[1], plant.C_y.shape[0])))

@@ -26,7 +26,7 @@ class TradeoffPoint:
 
     rho: float
     stable: bool
-    reduction: float     # 1 - rms_A(closed) / rms_A(open)
+    reduction: float  # 1 - rms_A(closed) / rms_A(open)
     max_rms_V: float
 
 
@@ -41,17 +41,30 @@ class Tuned:
     feasible: bool = True
 
 
-def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
-         sensor_noise: float, rms_open: float, refine: int = 12, hsv_tolerance: float = 0.0) -> Tuned:
+def tune(
+    plant: Plant,
+    name: str,
+    voltage_limit: float,
+    rho_grid: np.ndarray,
+    sensor_noise: float,
+    rms_open: float,
+    refine: int = 12,
+    hsv_tolerance: float = 0.0,
+) -> Tuned:
     """Sweep ``rho_grid`` (descending = more control) and refine the best feasible design."""
     curve, best = [], None
     previous = None
     rhos = np.sort(rho_grid)[::-1]
     for rho in rhos:
         try:
-            ctrl = design(plant, name, float(rho), sensor_noise,
-                          sof_start=previous.K if (name == "sof" and previous is not None) else None,
-                          hsv_tolerance=hsv_tolerance)
+            ctrl = design(
+                plant,
+                name,
+                float(rho),
+                sensor_noise,
+                sof_start=previous.K if (name == "sof" and previous is not None) else None,
+                hsv_tolerance=hsv_tolerance,
+            )
         except (ValueError, np.linalg.LinAlgError):
             curve.append(TradeoffPoint(float(rho), False, np.nan, np.nan))
             continue
@@ -75,9 +88,14 @@ def tune(plant: Plant, name: str, voltage_limit: float, rho_grid: np.ndarray,
         for _ in range(refine):
             mid = float(np.sqrt(lo * hi))
             try:
-                trial = design(plant, name, mid, sensor_noise,
-                               sof_start=ctrl.K if name == "sof" else None,
-                               hsv_tolerance=hsv_tolerance)
+                trial = design(
+                    plant,
+                    name,
+                    mid,
+                    sensor_noise,
+                    sof_start=ctrl.K if name == "sof" else None,
+                    hsv_tolerance=hsv_tolerance,
+                )
             except (ValueError, np.linalg.LinAlgError):
                 hi = mid
                 continue

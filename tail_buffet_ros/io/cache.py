@@ -1,7 +1,8 @@
 """Derived-model cache: ``.npz`` files keyed by a SHA-256 of the inputs that define them.
 
 Location: ``$TAIL_BUFFET_CACHE`` if set, else ``$XDG_CACHE_HOME/tail_buffet_ros`` (default
-``~/.cache/tail_buffet_ros``). Set ``TAIL_BUFFET_CACHE=off`` to disable. Writes are atomic (temp file
+``~/.cache/tail_buffet_ros``). Set ``TAIL_BUFFET_CACHE=off`` to disable. Writes are atomic (temp
+file
 and rename), so an interrupted build never leaves a half-written entry.
 """
 

@@ -111,17 +111,27 @@ class Piezo:
 
     def __post_init__(self) -> None:
         if (self.stress_form is None) == (self.strain_form is None):
-            raise ValueError("give exactly one of piezo.stress_form (c_E, e, eps_S) or "
-                             "piezo.strain_form (s_E, d, eps_T)")
-        shapes = {"c_E": (6, 6), "e": (6, 3), "eps_S": (3, 3), "s_E": (6, 6), "d": (6, 3),
-                  "eps_T": (3, 3)}
+            raise ValueError(
+                "give exactly one of piezo.stress_form (c_E, e, eps_S) or "
+                "piezo.strain_form (s_E, d, eps_T)"
+            )
+        shapes = {
+            "c_E": (6, 6),
+            "e": (6, 3),
+            "eps_S": (3, 3),
+            "s_E": (6, 6),
+            "d": (6, 3),
+            "eps_T": (3, 3),
+        }
         form = self.stress_form or self.strain_form
         for fld in dataclasses.fields(form):
             value = getattr(form, fld.name)
             rows, cols = shapes[fld.name]
             if len(value) != rows or any(len(r) != cols for r in value):
-                raise ValueError(f"piezo.{fld.name} must be a {rows}x{cols} matrix (list of {rows} "
-                                 f"rows of {cols} numbers)")
+                raise ValueError(
+                    f"piezo.{fld.name} must be a {rows}x{cols} matrix (list of {rows} "
+                    f"rows of {cols} numbers)"
+                )
 
 
 @dataclass(frozen=True)
@@ -140,11 +150,14 @@ class Patch:
 
     def __post_init__(self) -> None:
         if not self.chord_start < self.chord_end:
-            raise ValueError(f"patch {self.name}: chord_start ({self.chord_start}) must be < "
-                             f"chord_end ({self.chord_end})")
+            raise ValueError(
+                f"patch {self.name}: chord_start ({self.chord_start}) must be < "
+                f"chord_end ({self.chord_end})"
+            )
         if not self.y_start < self.y_end:
-            raise ValueError(f"patch {self.name}: y_start ({self.y_start}) must be < y_end "
-                             f"({self.y_end})")
+            raise ValueError(
+                f"patch {self.name}: y_start ({self.y_start}) must be < y_end ({self.y_end})"
+            )
 
 
 @dataclass(frozen=True)
@@ -165,8 +178,10 @@ class Modal:
 
     def __post_init__(self) -> None:
         if self.n_modes > self.n_modes_computed:
-            raise ValueError(f"modal.n_modes ({self.n_modes}) must be <= modal.n_modes_computed "
-                             f"({self.n_modes_computed})")
+            raise ValueError(
+                f"modal.n_modes ({self.n_modes}) must be <= modal.n_modes_computed "
+                f"({self.n_modes_computed})"
+            )
 
 
 @dataclass(frozen=True)
@@ -200,8 +215,9 @@ class ReducedFrequencies:
 
     def __post_init__(self) -> None:
         if not self.k_min < self.k_max:
-            raise ValueError(f"aero.reduced_frequencies.k_min ({self.k_min}) must be < k_max "
-                             f"({self.k_max})")
+            raise ValueError(
+                f"aero.reduced_frequencies.k_min ({self.k_min}) must be < k_max ({self.k_max})"
+            )
 
 
 @dataclass(frozen=True)
@@ -245,12 +261,12 @@ class Aero:
     @property
     def dynamic_pressure(self) -> float:
         """q_d = rho V^2 / 2 (Pa)."""
-        return 0.5 * self.air_density * self.airspeed ** 2
+        return 0.5 * self.air_density * self.airspeed**2
 
 
 @dataclass(frozen=True)
 class KeyPoints:
-    """Key points of the buffet loads: centres of an n_chord x n_span (chord fraction, span) grid."""
+    """Buffet key points: centres of an n_chord x n_span (chord fraction, span) grid."""
 
     n_chord: int = spec(4, lo=1, hi=50)
     n_span: int = spec(4, lo=1, hi=50)
@@ -258,7 +274,7 @@ class KeyPoints:
 
 @dataclass(frozen=True)
 class Coherence:
-    """Davenport-type decay constants: coh = exp(-omega / (2 pi V) sqrt((c_x dx)^2 + (c_y dy)^2))."""
+    """Davenport-type decay: coh = exp(-omega / (2 pi V) sqrt((c_x dx)^2 + (c_y dy)^2))."""
 
     chordwise: float = spec(6.0, lo=0)
     spanwise: float = spec(6.0, lo=0)
@@ -366,21 +382,28 @@ class TailConfig:
         geo = self.geometry
         for i, patch in enumerate(self.patches):
             if patch.y_end > geo.span:
-                raise ConfigError(f"config: patches[{i}] ({patch.name}).y_end = {patch.y_end} lies "
-                                  f"outside the planform; allowed: 0 <= y_start < y_end <= span "
-                                  f"= {geo.span} (m)")
+                raise ConfigError(
+                    f"config: patches[{i}] ({patch.name}).y_end = {patch.y_end} lies "
+                    f"outside the planform; allowed: 0 <= y_start < y_end <= span "
+                    f"= {geo.span} (m)"
+                )
         for i, j in _overlapping_pairs(self.patches):
             a, b = self.patches[i], self.patches[j]
-            raise ConfigError(f"config: patches[{i}] ({a.name}) and patches[{j}] ({b.name}) overlap "
-                              f"or touch; allowed: disjoint patches with a gap between electrodes")
+            raise ConfigError(
+                f"config: patches[{i}] ({a.name}) and patches[{j}] ({b.name}) overlap "
+                f"or touch; allowed: disjoint patches with a gap between electrodes"
+            )
         _unique_names("patches", [p.name for p in self.patches])
         _unique_names("sensors", [p.name for p in self.sensors] + [self.monitor.name])
-        for key, point in [(f"sensors[{i}]", p) for i, p in enumerate(self.sensors)] + \
-                [("monitor", self.monitor)]:
+        for key, point in [(f"sensors[{i}]", p) for i, p in enumerate(self.sensors)] + [
+            ("monitor", self.monitor)
+        ]:
             if not geo.contains(point.x, point.y):
-                raise ConfigError(f"config: {key} ({point.name}) at x = {point.x}, y = {point.y} lies "
-                                  f"outside the planform; allowed: 0 <= y <= {geo.span} and "
-                                  f"x_le(y) <= x <= x_le(y) + chord(y) (m)")
+                raise ConfigError(
+                    f"config: {key} ({point.name}) at x = {point.x}, y = {point.y} lies "
+                    f"outside the planform; allowed: 0 <= y <= {geo.span} and "
+                    f"x_le(y) <= x <= x_le(y) + chord(y) (m)"
+                )
         if not self.sensors:
             raise ConfigError("config: sensors = [] is invalid; allowed: at least one point")
 
@@ -395,9 +418,15 @@ def _unique_names(key: str, names: list[str]) -> None:
 
 def _overlapping_pairs(patches: Iterable[Patch]) -> list[tuple[int, int]]:
     items = list(patches)
-    return [(i, j) for i in range(len(items)) for j in range(i + 1, len(items))
-            if items[i].chord_start <= items[j].chord_end and items[j].chord_start <= items[i].chord_end
-            and items[i].y_start <= items[j].y_end and items[j].y_start <= items[i].y_end]
+    return [
+        (i, j)
+        for i in range(len(items))
+        for j in range(i + 1, len(items))
+        if items[i].chord_start <= items[j].chord_end
+        and items[j].chord_start <= items[i].chord_end
+        and items[i].y_start <= items[j].y_end
+        and items[j].y_start <= items[i].y_end
+    ]
 
 
 class _Loader(yaml.SafeLoader):
@@ -407,7 +436,8 @@ class _Loader(yaml.SafeLoader):
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)$|^[-+]?(?:\d+\.\d*|\.\d+)$"),
-    list("-+0123456789."))
+    list("-+0123456789."),
+)
 
 
 def parse_config(raw: Any) -> TailConfig:
@@ -429,24 +459,30 @@ def load_config(path: str | os.PathLike | None = None) -> TailConfig:
     config = parse_config(raw)
     b = config.buffet
     if b.file is not None and not Path(b.file).is_absolute():  # relative to the YAML file
-        config = dataclasses.replace(config, buffet=dataclasses.replace(
-            b, file=str((path.parent / b.file).resolve())))
+        config = dataclasses.replace(
+            config, buffet=dataclasses.replace(b, file=str((path.parent / b.file).resolve()))
+        )
     return config
 
 
 def default_config_path() -> Path:
     """The packaged default tail: source tree, pip ``share/`` install, or colcon install."""
     name = Path("config") / "tail_buffet.yaml"
-    candidates = [Path(__file__).resolve().parents[2] / name,
-                  Path(sys.prefix) / "share" / "tail_buffet_ros" / name]
+    candidates = [
+        Path(__file__).resolve().parents[2] / name,
+        Path(sys.prefix) / "share" / "tail_buffet_ros" / name,
+    ]
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
             candidates.append(Path(prefix) / "share" / "tail_buffet_ros" / name)
     for candidate in candidates:
         if candidate.is_file():
             return candidate
-    raise ConfigError("config: the packaged config/tail_buffet.yaml was not found (looked in "
-                      + ", ".join(str(c) for c in candidates) + "); pass --config PATH")
+    raise ConfigError(
+        "config: the packaged config/tail_buffet.yaml was not found (looked in "
+        + ", ".join(str(c) for c in candidates)
+        + "); pass --config PATH"
+    )
 
 
 def section_hash(config: TailConfig, sections: Iterable[str], salt: str = "") -> str:

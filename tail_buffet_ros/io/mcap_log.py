@@ -1,7 +1,8 @@
 """MCAP recording of ROS 2 messages as their raw CDR bytes (readable by mcap_ros2 and rosbag2).
 
 Schemas are ``ros2msg`` text: the type's ``.msg`` file followed by each nested type's definition,
-each introduced by a line of 80 ``=`` and ``MSG: pkg/Type`` (rosbag2's convention; mcap-ros2-support
+each introduced by a line of 80 ``=`` and ``MSG: pkg/Type`` (rosbag2's convention;
+mcap-ros2-support
 does not generate it). The ``.msg`` files come from the installed ROS packages (the ament prefixes,
 which include the Python prefix where the PyPI wheels install them). Chunks are zstd-compressed;
 ``close()`` writes the summary, so a finalised file is complete.
@@ -19,8 +20,23 @@ from mcap.writer import CompressionType, Writer
 from ..exceptions import DataFileError
 
 #: Field types of the ROS 2 interface language that need no definition of their own.
-PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-              "int32", "uint32", "int64", "uint64", "string", "wstring"}
+PRIMITIVES = {
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
+}
 
 
 def _msg_file(package: str, name: str) -> Path:
@@ -29,8 +45,9 @@ def _msg_file(package: str, name: str) -> Path:
         path = Path(prefix) / "share" / package / "msg" / f"{name}.msg"
         if path.is_file():
             return path
-    raise DataFileError(f"message definition {package}/msg/{name}.msg not found under "
-                        f"{prefixes + [sys.prefix]}")
+    raise DataFileError(
+        f"message definition {package}/msg/{name}.msg not found under {prefixes + [sys.prefix]}"
+    )
 
 
 def _nested_types(text: str, package: str) -> list[str]:
@@ -41,7 +58,7 @@ def _nested_types(text: str, package: str) -> list[str]:
         if not line or "=" in line.split()[0]:
             continue
         field_type = re.sub(r"\[.*?\]$", "", line.split()[0])
-        field_type = re.sub(r"<=\d+$", "", field_type)          # bounded strings
+        field_type = re.sub(r"<=\d+$", "", field_type)  # bounded strings
         if field_type in PRIMITIVES or field_type.startswith(("string<", "wstring<")):
             continue
         out.append(field_type if "/" in field_type else f"{package}/{field_type}")
@@ -49,7 +66,7 @@ def _nested_types(text: str, package: str) -> list[str]:
 
 
 def message_definition(type_name: str) -> str:
-    """The ros2msg schema text of ``pkg/msg/Type`` with its dependencies (depth first, once each)."""
+    """The ros2msg schema of ``pkg/msg/Type`` with its dependencies (depth first, once each)."""
     package, _, name = type_name.split("/")
     text = _msg_file(package, name).read_text()
     parts, seen = [text], set()
@@ -89,20 +106,29 @@ class McapLog:
             return self._channels[topic]
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding="ros2msg", data=message_definition(type_name).encode())
+                name=type_name, encoding="ros2msg", data=message_definition(type_name).encode()
+            )
         channel = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos_yaml} if qos_yaml else {})
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": qos_yaml} if qos_yaml else {},
+        )
         self._channels[topic], self._sequence[topic], self.counts[topic] = channel, 0, 0
         return channel
 
-    def write(self, topic: str, data: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None) -> None:
+    def write(
+        self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
         """Append one serialized message of a registered topic."""
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        self._writer.add_message(channel_id=self._channels[topic], log_time=log_time_ns,
-                                 publish_time=publish, data=data,
-                                 sequence=self._sequence[topic])
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=log_time_ns,
+            publish_time=publish,
+            data=data,
+            sequence=self._sequence[topic],
+        )
         self._sequence[topic] += 1
         self.counts[topic] += 1
 

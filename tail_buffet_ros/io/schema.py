@@ -17,12 +17,25 @@ from typing import Any, Mapping
 from ..exceptions import ConfigError
 
 
-def spec(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float | None = None,
-         lo_open: bool = False, hi_open: bool = False, choices: tuple | None = None,
-         unit: str = "") -> Any:
-    """Declare a validated dataclass field: an optional default, a numeric range or a set of choices."""
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "choices": choices,
-            "unit": unit}
+def spec(
+    default: Any = dataclasses.MISSING,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple | None = None,
+    unit: str = "",
+) -> Any:
+    """A validated dataclass field: optional default, numeric range or set of choices."""
+    meta = {
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "unit": unit,
+    }
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
     if isinstance(default, (list, dict)):
@@ -52,8 +65,9 @@ def fail(path: str, value: Any, allowed: str) -> typing.NoReturn:
 
 def _check_range(path: str, value: float, meta: Mapping[str, Any], shown: Any) -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
-    bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or \
-          (hi is not None and (value > hi or (meta["hi_open"] and value == hi)))
+    bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or (
+        hi is not None and (value > hi or (meta["hi_open"] and value == hi))
+    )
     if bad:
         fail(path, shown, describe_range(meta))
 
@@ -75,7 +89,9 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
             return tuple(_convert(f"{path}[{i}]", v, args[0], meta) for i, v in enumerate(value))
         if len(value) != len(args):
             fail(path, value, f"a list of {len(args)} values")
-        return tuple(_convert(f"{path}[{i}]", v, a, meta) for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(
+            _convert(f"{path}[{i}]", v, a, meta) for i, (v, a) in enumerate(zip(value, args))
+        )
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail(path, value, "a number" + (f", {describe_range(meta)}" if meta else ""))
@@ -95,8 +111,12 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
         return value
     if hint is str:
         if not isinstance(value, str) or not value:
-            fail(path, value, "a non-empty string" + (f", {describe_range(meta)}"
-                                                     if meta.get("choices") else ""))
+            fail(
+                path,
+                value,
+                "a non-empty string"
+                + (f", {describe_range(meta)}" if meta.get("choices") else ""),
+            )
         if meta.get("choices") and value not in meta["choices"]:
             fail(path, value, describe_range(meta))
         return value
@@ -106,25 +126,32 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
 def build(cls: type, raw: Any, path: str) -> Any:
     """Build dataclass ``cls`` from mapping ``raw``; ``path`` is the dotted key used in errors."""
     if not isinstance(raw, Mapping):
-        fail(path, raw, f"a mapping with keys {', '.join(f.name for f in dataclasses.fields(cls))}")
+        fail(
+            path, raw, f"a mapping with keys {', '.join(f.name for f in dataclasses.fields(cls))}"
+        )
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(raw) - set(known))
     if unknown:
-        raise ConfigError(f"config: unknown key {path}.{unknown[0]}; allowed keys in {path}: "
-                          f"{', '.join(known)}")
+        raise ConfigError(
+            f"config: unknown key {path}.{unknown[0]}; allowed keys in {path}: {', '.join(known)}"
+        )
     kwargs = {}
     for name, fld in known.items():
         key = f"{path}.{name}"
         if name not in raw:
             if fld.default is dataclasses.MISSING:
-                raise ConfigError(f"config: missing key {key}; allowed: "
-                                  f"{describe_range(fld.metadata) if fld.metadata else 'required'}")
+                raise ConfigError(
+                    f"config: missing key {key}; allowed: "
+                    f"{describe_range(fld.metadata) if fld.metadata else 'required'}"
+                )
             continue
         kwargs[name] = _convert(key, raw[name], hints[name], fld.metadata)
     try:
         return cls(**kwargs)
     except ConfigError:
         raise
-    except ValueError as err:  # cross-field checks in __post_init__ raise ValueError with a message
+    except (
+        ValueError
+    ) as err:  # cross-field checks in __post_init__ raise ValueError with a message
         raise ConfigError(f"config: {path}: {err}") from err

@@ -45,13 +45,17 @@ def sensors_message(names: Sequence[str], velocities: np.ndarray, time_s: float)
     return _stamp(msg, *stamp_of(time_s))
 
 
-def voltages_message(names: Sequence[str], voltages: np.ndarray, sec: int, nanosec: int) -> JointState:
+def voltages_message(
+    names: Sequence[str], voltages: np.ndarray, sec: int, nanosec: int
+) -> JointState:
     """The voltage command answering the sensor sample stamped (sec, nanosec)."""
     msg = JointState(name=list(names), effort=[float(v) for v in voltages])
     return _stamp(msg, sec, nanosec)
 
 
-def _values(msg: JointState, field: str, names: Sequence[str], limit: float, unit: str) -> np.ndarray:
+def _values(
+    msg: JointState, field: str, names: Sequence[str], limit: float, unit: str
+) -> np.ndarray:
     got = list(msg.name)
     if got != list(names):
         raise MessageRejected(f"channels {got}; expected {list(names)}")
@@ -61,8 +65,9 @@ def _values(msg: JointState, field: str, names: Sequence[str], limit: float, uni
     if not np.all(np.isfinite(values)):
         raise MessageRejected(f"{field} has NaN or infinite values: {values.tolist()}")
     if np.any(np.abs(values) > limit):
-        raise MessageRejected(f"{field} beyond the plausible range +-{limit:g} {unit}: "
-                              f"{values.tolist()}")
+        raise MessageRejected(
+            f"{field} beyond the plausible range +-{limit:g} {unit}: {values.tolist()}"
+        )
     return values
 
 

@@ -33,7 +33,7 @@ MAX_GROWTH = 1e6
 
 @dataclass(frozen=True)
 class FastResult:
-    """z_A (n_steps,), applied voltages V (n_steps, m), number of samples with a clipped voltage."""
+    """z_A (n_steps,), applied voltages V (n_steps, m), samples with a clipped voltage."""
 
     z_A: np.ndarray
     V: np.ndarray
@@ -46,7 +46,7 @@ class WindowedLoop:
     def __init__(self, loop: DiscreteLoop, block: int = 12, segments: int = 96) -> None:
         self.loop, self.B = loop, block
         self.W = block * segments
-        self.C = np.vstack([loop.C_A, loop.C_V])                 # outputs: z_A, V
+        self.C = np.vstack([loop.C_A, loop.C_V])  # outputs: z_A, V
         n = loop.Phi.shape[0]
         d = loop.L.shape[1]
         self.Phi_B = np.linalg.matrix_power(loop.Phi, block)
@@ -56,19 +56,21 @@ class WindowedLoop:
         powers_L = [loop.L]
         for _ in range(block - 1):
             powers_L.append(loop.Phi @ powers_L[-1])
-        self.end_map = np.hstack(powers_L[::-1])                  # (n, B d)
+        self.end_map = np.hstack(powers_L[::-1])  # (n, B d)
         p = self.C.shape[0]
         self.toeplitz = np.zeros((block * p, block * d))
         for i in range(1, block):
-            for l in range(i):
-                self.toeplitz[i * p:(i + 1) * p, l * d:(l + 1) * d] = self.C @ powers_L[i - 1 - l]
+            for j in range(i):
+                self.toeplitz[i * p : (i + 1) * p, j * d : (j + 1) * d] = (
+                    self.C @ powers_L[i - 1 - j]
+                )
         # Output maps C Phi^i, i < B, for the segments' free responses (p x n each, p << n).
         self.C_pow = np.empty((block, p, n))
         M = self.C.copy()
         for i in range(block):
             self.C_pow[i] = M
             M = M @ loop.Phi
-        self.C_pow_T = self.C_pow.reshape(block * p, n).T         # (n, B p)
+        self.C_pow_T = self.C_pow.reshape(block * p, n).T  # (n, B p)
         # Impulse responses of the voltage corrections: outputs C Phi^i G, states Phi^i G.
         self.state_imp = np.empty((self.W, n, loop.G.shape[1]))
         X = loop.G.copy()
@@ -83,19 +85,19 @@ class WindowedLoop:
         """Outputs (W, p) and end state of the linear loop over one window of unit increments."""
         B, p = self.B, self.C.shape[0]
         S = xi.shape[0] // B
-        seg = xi.reshape(S, B * xi.shape[1])                     # (S, B d), one row a segment
-        Y = (seg @ self.toeplitz.T).reshape(S, B, p)             # zero-state outputs
-        X = seg @ self.end_map.T                                 # zero-state end states (S, n)
-        bounds = np.empty((S + 1, X.shape[1]))                   # rows: contiguous matvecs
+        seg = xi.reshape(S, B * xi.shape[1])  # (S, B d), one row a segment
+        Y = (seg @ self.toeplitz.T).reshape(S, B, p)  # zero-state outputs
+        X = seg @ self.end_map.T  # zero-state end states (S, n)
+        bounds = np.empty((S + 1, X.shape[1]))  # rows: contiguous matvecs
         bounds[0] = s0
         Phi_BT = self.Phi_B.T
-        for j in range(S):                                       # segment boundaries
+        for j in range(S):  # segment boundaries
             bounds[j + 1] = bounds[j] @ Phi_BT + X[j]
-        Y += (bounds[:S] @ self.C_pow_T).reshape(S, B, p)        # free responses, one GEMM
+        Y += (bounds[:S] @ self.C_pow_T).reshape(S, B, p)  # free responses, one GEMM
         return Y.reshape(S * B, p), bounds[S]
 
     def _stepwise(self, noise: np.ndarray, voltage_limit: float) -> FastResult:
-        """Sample-by-sample saturated recursion of the loop (for loops unstable without clipping)."""
+        """Sample-by-sample saturated recursion (for loops unstable without the clipping)."""
         loop = self.loop
         s = np.zeros(loop.Phi.shape[0])
         out = np.empty((noise.shape[0], self.C.shape[0]))
@@ -117,9 +119,9 @@ class WindowedLoop:
         out = np.empty((n_steps, self.C.shape[0]))
         saturated = 0
         for k0 in range(0, n_steps, self.W):
-            chunk = xi[k0:k0 + self.W]
+            chunk = xi[k0 : k0 + self.W]
             w = chunk.shape[0]
-            if w < self.W:                                       # pad the last window
+            if w < self.W:  # pad the last window
                 chunk = np.vstack([chunk, np.zeros((self.W - w, chunk.shape[1]))])
             Y, s_end = self._linear_window(s, chunk)
             if np.isfinite(voltage_limit):
@@ -130,13 +132,13 @@ class WindowedLoop:
                         break
                     j += int(over[0])
                     d = np.clip(Y[j, 1:], -voltage_limit, voltage_limit) - Y[j, 1:]
-                    Y[j, 1:] += d                                 # the applied voltage
-                    Y[j + 1:] += self.out_imp[:self.W - j - 1] @ d
+                    Y[j, 1:] += d  # the applied voltage
+                    Y[j + 1 :] += self.out_imp[: self.W - j - 1] @ d
                     s_end = s_end + self.state_imp[self.W - j - 1] @ d
                     saturated += 1
                     j += 1
             if w < self.W:  # the end state of a padded window is not needed
                 s_end = None
-            out[k0:k0 + w] = Y[:w]
+            out[k0 : k0 + w] = Y[:w]
             s = s_end
         return FastResult(z_A=out[:, 0], V=out[:, 1:], saturated_samples=saturated)

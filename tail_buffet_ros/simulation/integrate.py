@@ -46,15 +46,22 @@ def discretize_plant(plant: Plant, controller: Controller, dt: float) -> Discret
     """Phi, Gamma (ZOH) and the noise factor L (Van Loan) of the plant, with the measured rows."""
     Phi, Gamma = zoh(plant.A, plant.B_u, dt)
     _, Qd = noise_covariance(plant.A, plant.B_w, dt)
-    return DiscretePlant(Phi=Phi, Gamma=Gamma, L=noise_factor(Qd),
-                         C_meas=measurement(plant, controller), C_A=plant.C_A, dt=dt)
+    return DiscretePlant(
+        Phi=Phi,
+        Gamma=Gamma,
+        L=noise_factor(Qd),
+        C_meas=measurement(plant, controller),
+        C_A=plant.C_A,
+        dt=dt,
+    )
 
 
 def discretize_controller(controller: Controller, dt: float) -> DiscreteController:
     """ZOH equivalent of the controller (exact for measurements held over a sample)."""
     if controller.is_static:
-        return DiscreteController(Ad=np.zeros((0, 0)), Bd=controller.Bc, Cd=controller.Cc,
-                                  Dd=controller.Dc)
+        return DiscreteController(
+            Ad=np.zeros((0, 0)), Bd=controller.Bc, Cd=controller.Cc, Dd=controller.Dc
+        )
     Ad, Bd = zoh(controller.Ac, controller.Bc, dt)
     return DiscreteController(Ad=Ad, Bd=Bd, Cd=controller.Cc, Dd=controller.Dc)
 
@@ -115,8 +122,13 @@ class ControllerStepper:
         return V
 
 
-def simulate(dplant: DiscretePlant, dctrl: DiscreteController, xi: np.ndarray,
-             voltage_limit: float = np.inf, delay_samples: int = 0) -> SimulationResult:
+def simulate(
+    dplant: DiscretePlant,
+    dctrl: DiscreteController,
+    xi: np.ndarray,
+    voltage_limit: float = np.inf,
+    delay_samples: int = 0,
+) -> SimulationResult:
     """Run the closed loop over the increments ``xi`` (n_steps, n_states) from rest, sample by
     sample with the same steppers as the ROS nodes."""
     if delay_samples not in (0, 1):
@@ -156,21 +168,23 @@ class DiscreteLoop:
     G: np.ndarray
 
 
-def discrete_loop(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> DiscreteLoop:
+def discrete_loop(
+    dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int
+) -> DiscreteLoop:
     """Assemble the sampled closed loop of :func:`simulate` (linear part)."""
     n, nc, m = dplant.Phi.shape[0], dctrl.Ad.shape[0], dplant.Gamma.shape[1]
     C = dplant.C_meas
-    K_x, K_c = dctrl.Dd @ C, dctrl.Cd                     # command = K_x x + K_c x_c
+    K_x, K_c = dctrl.Dd @ C, dctrl.Cd  # command = K_x x + K_c x_c
     size = n + nc + (m if delay_samples else 0)
     Phi = np.zeros((size, size))
-    Phi[n:n + nc, :n], Phi[n:n + nc, n:n + nc] = dctrl.Bd @ C, dctrl.Ad
+    Phi[n : n + nc, :n], Phi[n : n + nc, n : n + nc] = dctrl.Bd @ C, dctrl.Ad
     if delay_samples:
-        Phi[:n, :n], Phi[:n, n + nc:] = dplant.Phi, dplant.Gamma
-        Phi[n + nc:, :n], Phi[n + nc:, n:n + nc] = K_x, K_c
+        Phi[:n, :n], Phi[:n, n + nc :] = dplant.Phi, dplant.Gamma
+        Phi[n + nc :, :n], Phi[n + nc :, n : n + nc] = K_x, K_c
         C_V = np.hstack([np.zeros((m, n + nc)), np.eye(m)])
     else:
         Phi[:n, :n] = dplant.Phi + dplant.Gamma @ K_x
-        Phi[:n, n:n + nc] = dplant.Gamma @ K_c
+        Phi[:n, n : n + nc] = dplant.Gamma @ K_c
         C_V = np.hstack([K_x, K_c])
     L = np.zeros((size, dplant.L.shape[1]))
     L[:n] = dplant.L
@@ -182,7 +196,7 @@ def discrete_loop(dplant: DiscretePlant, dctrl: DiscreteController, delay_sample
 
 
 def loop_statistics(loop: DiscreteLoop) -> tuple[bool, float, np.ndarray]:
-    """(stable, rms z_A, rms V per patch) of the sampled loop from the discrete Lyapunov equation."""
+    """(stable, rms z_A, rms V per patch) of the sampled loop, discrete Lyapunov equation."""
     if np.max(np.abs(np.linalg.eigvals(loop.Phi))) >= 1.0:
         return False, np.inf, np.full(loop.C_V.shape[0], np.inf)
     X = scipy.linalg.solve_discrete_lyapunov(loop.Phi, loop.L @ loop.L.T)

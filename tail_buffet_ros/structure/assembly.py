@@ -22,8 +22,7 @@ import scipy.sparse as sp
 from skfem import Basis, BilinearForm, ElementHexS2
 
 from ..io.config import TailConfig
-from .materials import (coupling_tensor, isotropic_stiffness, piezo_stress_form,
-                        stiffness_tensor)
+from .materials import coupling_tensor, isotropic_stiffness, piezo_stress_form, stiffness_tensor
 from .mesh import TailMesh
 
 ELEMENT = ElementHexS2
@@ -106,7 +105,9 @@ def assemble(config: TailConfig, tm: TailMesh) -> CoupledMatrices:
     K_uphi = sp.csr_matrix((3 * N, N))
     K_phiphi = sp.csr_matrix((N, N))
     if tm.patch_elements:
-        patch = Basis(mesh, ELEMENT(), intorder=INTORDER, elements=np.concatenate(tm.patch_elements))
+        patch = Basis(
+            mesh, ELEMENT(), intorder=INTORDER, elements=np.concatenate(tm.patch_elements)
+        )
         G_patch = gradient_products(patch)
         pz = piezo_stress_form(config.piezo)
         K_uu = K_uu + elastic_stiffness(G_patch, pz.c_E)
@@ -114,5 +115,6 @@ def assemble(config: TailConfig, tm: TailMesh) -> CoupledMatrices:
         K_phiphi = dielectric_stiffness(G_patch, pz.eps_S)
         mass = mass + config.piezo.rho * _MASS_FORM.assemble(patch)
     M_uu = sp.block_diag([mass] * 3, format="csr")
-    return CoupledMatrices(M_uu=M_uu, K_uu=K_uu.tocsr(), K_uphi=K_uphi, K_phiphi=K_phiphi.tocsr(),
-                           basis=basis)
+    return CoupledMatrices(
+        M_uu=M_uu, K_uu=K_uu.tocsr(), K_uphi=K_uphi, K_phiphi=K_phiphi.tocsr(), basis=basis
+    )

@@ -64,8 +64,12 @@ def electrode_dofs(mats: CoupledMatrices, tm: TailMesh) -> tuple[np.ndarray, lis
     for elems in tm.patch_elements:
         dofs = np.unique(basis.element_dofs[:, elems])
         tops.append(dofs[np.abs(z[dofs] - tm.z_patch_top) < _Z_TOL])
-        interior.append(dofs[(np.abs(z[dofs] - tm.z_patch_top) >= _Z_TOL)
-                             & (np.abs(z[dofs] - tm.z_top) >= _Z_TOL)])
+        interior.append(
+            dofs[
+                (np.abs(z[dofs] - tm.z_patch_top) >= _Z_TOL)
+                & (np.abs(z[dofs] - tm.z_top) >= _Z_TOL)
+            ]
+        )
     inner = np.concatenate(interior) if interior else np.zeros(0, dtype=int)
     return inner, tops
 
@@ -92,9 +96,14 @@ def build_electrode_system(mats: CoupledMatrices, tm: TailMesh) -> ElectrodeSyst
     inner, tops = electrode_dofs(mats, tm)
     electrode, T_v = voltage_map(tops)
     # Interior potentials enter as phi_i = s * x_i with s chosen so that their stiffness entries
-    # match the elastic ones in size; without it the LU loses digits across ~16 orders of magnitude.
+    # match the elastic ones in size; without it the LU loses digits across ~16 orders of
+    # magnitude.
     K_ii = mats.K_phiphi[inner][:, inner]
-    s = np.sqrt(np.abs(mats.K_uu.diagonal()).mean() / np.abs(K_ii.diagonal()).mean()) if len(inner) else 1.0
+    s = (
+        np.sqrt(np.abs(mats.K_uu.diagonal()).mean() / np.abs(K_ii.diagonal()).mean())
+        if len(inner)
+        else 1.0
+    )
     K_ui = s * mats.K_uphi[:, inner]
     K_ii = s * s * K_ii
     K = sp.bmat([[mats.K_uu, K_ui], [K_ui.T, K_ii]], format="csr")
@@ -105,9 +114,17 @@ def build_electrode_system(mats: CoupledMatrices, tm: TailMesh) -> ElectrodeSyst
     K_VV = (T_v.T @ K_ee @ T_v).toarray()
     n_full = 3 * N + len(inner)
     free = np.setdiff1d(np.arange(n_full), clamped_dofs(mats))
-    C_blocked = _blocked_capacitance(K_ii, B_V[3 * N:], K_VV)
-    return ElectrodeSystem(K=K[free][:, free].tocsr(), M=M[free][:, free].tocsr(), B_V=B_V[free],
-                           K_VV=K_VV, C_blocked=C_blocked, free=free, n_full=n_full, n_scalar=N)
+    C_blocked = _blocked_capacitance(K_ii, B_V[3 * N :], K_VV)
+    return ElectrodeSystem(
+        K=K[free][:, free].tocsr(),
+        M=M[free][:, free].tocsr(),
+        B_V=B_V[free],
+        K_VV=K_VV,
+        C_blocked=C_blocked,
+        free=free,
+        n_full=n_full,
+        n_scalar=N,
+    )
 
 
 def _blocked_capacitance(K_ii: sp.csr_matrix, K_ie_Tv: np.ndarray, K_VV: np.ndarray) -> np.ndarray:

@@ -97,8 +97,9 @@ def factorize(K: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray]:
     return splu(K.tocsc(), permc_spec="MMD_ATA").solve
 
 
-def lowest_modes(K: sp.spmatrix, M: sp.spmatrix, k: int,
-                 solve: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def lowest_modes(
+    K: sp.spmatrix, M: sp.spmatrix, k: int, solve: Callable[[np.ndarray], np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
     """Lowest ``k`` eigenpairs of K x = w^2 M x (M may be singular), mass-normalised, ascending.
 
     Shift-invert about zero with ``solve`` = K^-1: the massless potential DOFs map to infinite
@@ -118,8 +119,9 @@ def lowest_modes(K: sp.spmatrix, M: sp.spmatrix, k: int,
     return np.sqrt(np.maximum(w2, 0.0)), vecs
 
 
-def _open_circuit(system: ElectrodeSystem, k: int,
-                  solve: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+def _open_circuit(
+    system: ElectrodeSystem, k: int, solve: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
     """Frequencies with floating electrodes: V_j are extra massless unknowns, zero net charge.
 
     The bordered stiffness [[K, B_V], [B_V^T, K_VV]] is inverted through its Schur complement, so
@@ -137,8 +139,10 @@ def _open_circuit(system: ElectrodeSystem, k: int,
         V = np.linalg.solve(schur, r[-m:] - B.T @ x0)
         return np.concatenate([x0 - KiB @ V, V])
 
-    K = sp.bmat([[system.K, sp.csr_matrix(B)], [sp.csr_matrix(B.T), sp.csr_matrix(system.K_VV)]],
-                format="csr")
+    K = sp.bmat(
+        [[system.K, sp.csr_matrix(B)], [sp.csr_matrix(B.T), sp.csr_matrix(system.K_VV)]],
+        format="csr",
+    )
     M = sp.block_diag([system.M, sp.csr_matrix((m, m))], format="csr")
     omega, _ = lowest_modes(K, M, k, bordered_solve)
     return omega / (2 * np.pi)
@@ -151,28 +155,46 @@ def solve_fe_model(config: TailConfig, n_open: int | None = None) -> FEModel:
     mats = assemble(config, tm)
     system = build_electrode_system(mats, tm)
     N = system.n_scalar
-    log.info("structure: %d elements, %d free DOFs assembled in %.1f s", tm.mesh.t.shape[1],
-             system.K.shape[0], time.perf_counter() - t0)
+    log.info(
+        "structure: %d elements, %d free DOFs assembled in %.1f s",
+        tm.mesh.t.shape[1],
+        system.K.shape[0],
+        time.perf_counter() - t0,
+    )
     solve = factorize(system.K)
     omega, vecs = lowest_modes(system.K, system.M, config.modal.n_modes_computed, solve)
-    log.info("structure: %d short-circuit modes at %.2f-%.1f Hz (%.1f s)", len(omega),
-             omega[0] / 2 / np.pi, omega[-1] / 2 / np.pi, time.perf_counter() - t0)
+    log.info(
+        "structure: %d short-circuit modes at %.2f-%.1f Hz (%.1f s)",
+        len(omega),
+        omega[0] / 2 / np.pi,
+        omega[-1] / 2 / np.pi,
+        time.perf_counter() - t0,
+    )
     freq_open = _open_circuit(system, n_open or config.modal.n_modes, solve)
     static = -solve(system.B_V) if system.B_V.shape[1] else np.zeros((system.K.shape[0], 0))
-    log.info("structure: open-circuit modes and static response done (%.1f s)",
-             time.perf_counter() - t0)
+    log.info(
+        "structure: open-circuit modes and static response done (%.1f s)", time.perf_counter() - t0
+    )
     uz_row = np.searchsorted(system.free, np.arange(2 * N, 3 * N))
     is_free = np.isin(np.arange(2 * N, 3 * N), system.free)
     uz_modes = np.zeros((N, vecs.shape[1]))
     uz_modes[is_free] = vecs[uz_row[is_free]]
     static_uz = np.zeros((N, static.shape[1]))
     static_uz[is_free] = static[uz_row[is_free]]
-    return FEModel(mesh_p=tm.mesh.p, mesh_t=tm.mesh.t, freq_hz=omega / (2 * np.pi), uz_modes=uz_modes,
-                   B_modal=vecs.T @ system.B_V, freq_open_hz=freq_open, static_uz=static_uz,
-                   capacitance_blocked=system.C_blocked,
-                   patch_area=np.array([polygon_area(patch_corners(config, j))
-                                        for j in range(len(config.patches))]),
-                   n_dof=system.K.shape[0])
+    return FEModel(
+        mesh_p=tm.mesh.p,
+        mesh_t=tm.mesh.t,
+        freq_hz=omega / (2 * np.pi),
+        uz_modes=uz_modes,
+        B_modal=vecs.T @ system.B_V,
+        freq_open_hz=freq_open,
+        static_uz=static_uz,
+        capacitance_blocked=system.C_blocked,
+        patch_area=np.array(
+            [polygon_area(patch_corners(config, j)) for j in range(len(config.patches))]
+        ),
+        n_dof=system.K.shape[0],
+    )
 
 
 def load_fe_model(config: TailConfig, use_cache: bool = True) -> FEModel:

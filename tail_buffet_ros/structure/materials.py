@@ -17,9 +17,7 @@ from ..io.config import Piezo
 ANSYS_TO_IEEE = np.array([0, 1, 2, 4, 5, 3])
 
 #: Voigt index of the tensor pair (a, i), IEEE order.
-VOIGT = np.array([[0, 5, 4],
-                  [5, 1, 3],
-                  [4, 3, 2]])
+VOIGT = np.array([[0, 5, 4], [5, 1, 3], [4, 3, 2]])
 
 
 @dataclass(frozen=True)
@@ -79,11 +77,19 @@ def piezo_stress_form(piezo: Piezo) -> PiezoStress:
     order = piezo.voigt_order
     if piezo.stress_form is not None:
         f = piezo.stress_form
-        return PiezoStress(c_E=reorder_voigt(f.c_E, order), e=reorder_voigt(f.e, order),
-                           eps_S=np.array(f.eps_S, dtype=float))
+        return PiezoStress(
+            c_E=reorder_voigt(f.c_E, order),
+            e=reorder_voigt(f.e, order),
+            eps_S=np.array(f.eps_S, dtype=float),
+        )
     f = piezo.strain_form
-    return strain_to_stress(PiezoStrain(s_E=reorder_voigt(f.s_E, order), d=reorder_voigt(f.d, order),
-                                        eps_T=np.array(f.eps_T, dtype=float)))
+    return strain_to_stress(
+        PiezoStrain(
+            s_E=reorder_voigt(f.s_E, order),
+            d=reorder_voigt(f.d, order),
+            eps_T=np.array(f.eps_T, dtype=float),
+        )
+    )
 
 
 def isotropic_stiffness(E: float, nu: float) -> np.ndarray:

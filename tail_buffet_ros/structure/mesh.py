@@ -41,7 +41,9 @@ class TailMesh:
     z_patch_top: float
 
 
-def grid_with_breakpoints(breaks: list[float], lo: float, hi: float, n: int, key: str) -> np.ndarray:
+def grid_with_breakpoints(
+    breaks: list[float], lo: float, hi: float, n: int, key: str
+) -> np.ndarray:
     """Node coordinates of ``n`` elements on [lo, hi] that include every breakpoint.
 
     Elements go to the intervals between breakpoints in proportion to their length (largest
@@ -52,8 +54,10 @@ def grid_with_breakpoints(breaks: list[float], lo: float, hi: float, n: int, key
     pts[-1] = hi
     lengths = np.diff(pts)
     if len(lengths) > n:
-        raise ConfigError(f"config: {key} = {n} is invalid; allowed: at least {len(lengths)} "
-                          f"elements, one per interval between patch edges")
+        raise ConfigError(
+            f"config: {key} = {n} is invalid; allowed: at least {len(lengths)} "
+            f"elements, one per interval between patch edges"
+        )
     share = lengths / lengths.sum() * n
     counts = np.maximum(1, np.floor(share).astype(int))
     while counts.sum() < n:  # largest remainder, among intervals that are not already over share
@@ -61,17 +65,28 @@ def grid_with_breakpoints(breaks: list[float], lo: float, hi: float, n: int, key
     while counts.sum() > n:
         candidates = np.where(counts > 1)[0]
         counts[candidates[np.argmin((share - counts)[candidates])]] -= 1
-    return np.concatenate([np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(pts[:-1], pts[1:],
-                                                                            counts)] + [[hi]])
+    return np.concatenate(
+        [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(pts[:-1], pts[1:], counts)] + [[hi]]
+    )
 
 
 def build_mesh(config: TailConfig) -> TailMesh:
     """Mesh the host plate and the patch layer of ``config`` (see module docstring)."""
     geo, patches = config.geometry, config.patches
-    xi = grid_with_breakpoints([v for p in patches for v in (p.chord_start, p.chord_end)], 0.0, 1.0,
-                               config.mesh.n_chord, "mesh.n_chord")
-    y = grid_with_breakpoints([v for p in patches for v in (p.y_start, p.y_end)], 0.0, geo.span,
-                              config.mesh.n_span, "mesh.n_span")
+    xi = grid_with_breakpoints(
+        [v for p in patches for v in (p.chord_start, p.chord_end)],
+        0.0,
+        1.0,
+        config.mesh.n_chord,
+        "mesh.n_chord",
+    )
+    y = grid_with_breakpoints(
+        [v for p in patches for v in (p.y_start, p.y_end)],
+        0.0,
+        geo.span,
+        config.mesh.n_span,
+        "mesh.n_span",
+    )
     t_host = geo.thickness
     z_levels = [-t_host / 2, t_host / 2]
     if patches:
@@ -79,8 +94,14 @@ def build_mesh(config: TailConfig) -> TailMesh:
     tensor = MeshHex.init_tensor(xi, y, np.array(z_levels))
     centre = tensor.p[:, tensor.t].mean(axis=1)
     in_host = centre[2] < t_host / 2
-    in_patch = [(~in_host) & (centre[0] > p.chord_start) & (centre[0] < p.chord_end)
-                & (centre[1] > p.y_start) & (centre[1] < p.y_end) for p in patches]
+    in_patch = [
+        (~in_host)
+        & (centre[0] > p.chord_start)
+        & (centre[0] < p.chord_end)
+        & (centre[1] > p.y_start)
+        & (centre[1] < p.y_end)
+        for p in patches
+    ]
     keep = in_host | np.any(in_patch, axis=0) if patches else in_host
     kept = np.flatnonzero(keep)
     new_index = -np.ones(tensor.t.shape[1], dtype=np.int64)
@@ -89,18 +110,25 @@ def build_mesh(config: TailConfig) -> TailMesh:
     p = sub.p.copy()
     p[0] = geo.x_leading_edge(p[1]) + p[0] * geo.chord(p[1])
     mesh = MeshHex(p, sub.t)
-    return TailMesh(mesh=mesh,
-                    host_elements=new_index[np.flatnonzero(in_host)],
-                    patch_elements=tuple(new_index[np.flatnonzero(m)] for m in in_patch),
-                    z_mid=0.0, z_top=t_host / 2,
-                    z_patch_top=z_levels[-1])
+    return TailMesh(
+        mesh=mesh,
+        host_elements=new_index[np.flatnonzero(in_host)],
+        patch_elements=tuple(new_index[np.flatnonzero(m)] for m in in_patch),
+        z_mid=0.0,
+        z_top=t_host / 2,
+        z_patch_top=z_levels[-1],
+    )
 
 
 def patch_corners(config: TailConfig, index: int) -> np.ndarray:
     """Planform corners (4 x 2, m) of patch ``index``, counter-clockwise."""
     geo, p = config.geometry, config.patches[index]
-    corners = [(p.chord_start, p.y_start), (p.chord_end, p.y_start), (p.chord_end, p.y_end),
-               (p.chord_start, p.y_end)]
+    corners = [
+        (p.chord_start, p.y_start),
+        (p.chord_end, p.y_start),
+        (p.chord_end, p.y_end),
+        (p.chord_start, p.y_end),
+    ]
     return np.array([(geo.x_leading_edge(y) + xi * geo.chord(y), y) for xi, y in corners])
 
 

@@ -3,7 +3,8 @@
     M q'' + C q' + K q = F_u - B_piezo V                                               (Eq. 15)
 
 with mass-normalised modes (M = I, K = diag(omega^2)), Rayleigh damping C = a M + b K (Eq. 8), and
-B_piezo = Phi^T K_u_phi T_v (Eq. 17, per volt). Sensor rows give the z-velocity at the sensor points
+B_piezo = Phi^T K_u_phi T_v (Eq. 17, per volt). Sensor rows give the z-velocity at the sensor
+points
 (y = C_sensor q'), the monitor row the z-displacement at point A (z_A = C_monitor q).
 """
 
@@ -18,7 +19,9 @@ from .fe_model import FEModel, load_fe_model
 from .shapes import PointEvaluator
 
 
-def rayleigh_coefficients(ratios: tuple[float, float], freqs_hz: tuple[float, float]) -> tuple[float, float]:
+def rayleigh_coefficients(
+    ratios: tuple[float, float], freqs_hz: tuple[float, float]
+) -> tuple[float, float]:
     """(a, b) of Eq. (8) such that zeta(omega) = a / (2 omega) + b omega / 2 hits both targets."""
     w = 2 * np.pi * np.asarray(freqs_hz, dtype=float)
     A = np.column_stack([1 / (2 * w), w / 2])
@@ -65,9 +68,16 @@ class ModalModel:
 
     def truncated(self, n: int) -> "ModalModel":
         """The first ``n`` modes only."""
-        return replace(self, omega=self.omega[:n], M=self.M[:n, :n], C=self.C[:n, :n],
-                       K=self.K[:n, :n], B_piezo=self.B_piezo[:n], C_sensor=self.C_sensor[:, :n],
-                       C_monitor=self.C_monitor[:, :n])
+        return replace(
+            self,
+            omega=self.omega[:n],
+            M=self.M[:n, :n],
+            C=self.C[:n, :n],
+            K=self.K[:n, :n],
+            B_piezo=self.B_piezo[:n],
+            C_sensor=self.C_sensor[:, :n],
+            C_monitor=self.C_monitor[:, :n],
+        )
 
 
 class Structure:
@@ -83,7 +93,9 @@ class Structure:
         """Load (or build and cache) the FE model of ``config``."""
         return cls(config, load_fe_model(config, use_cache=use_cache))
 
-    def mode_shapes_at(self, xy: np.ndarray, n_modes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def mode_shapes_at(
+        self, xy: np.ndarray, n_modes: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """z-displacement and its chordwise slope d/dx of each mode at planform points.
 
         Returns two (n_points, n_modes) arrays (m and 1 per unit modal coordinate).
@@ -98,19 +110,29 @@ class Structure:
         cfg = self.config
         n = n_modes or cfg.modal.n_modes
         if n > len(self.fe.freq_hz):
-            raise ValueError(f"n_modes = {n} exceeds the {len(self.fe.freq_hz)} computed modes; "
-                             f"raise modal.n_modes_computed")
+            raise ValueError(
+                f"n_modes = {n} exceeds the {len(self.fe.freq_hz)} computed modes; "
+                f"raise modal.n_modes_computed"
+            )
         omega = 2 * np.pi * self.fe.freq_hz[:n]
         a, b = rayleigh_coefficients(cfg.damping.ratios, cfg.damping.frequencies_hz)
-        K = np.diag(omega ** 2)
+        K = np.diag(omega**2)
         M = np.eye(n)
         points = np.array([[p.x, p.y] for p in cfg.sensors] + [[cfg.monitor.x, cfg.monitor.y]])
         w, _ = self.mode_shapes_at(points, n)
-        return ModalModel(omega=omega, M=M, C=a * M + b * K, K=K, B_piezo=self.fe.B_modal[:n],
-                          C_sensor=w[:-1], C_monitor=w[-1:], rayleigh=(a, b),
-                          patch_names=tuple(p.name for p in cfg.patches),
-                          sensor_names=tuple(p.name for p in cfg.sensors),
-                          monitor_name=cfg.monitor.name)
+        return ModalModel(
+            omega=omega,
+            M=M,
+            C=a * M + b * K,
+            K=K,
+            B_piezo=self.fe.B_modal[:n],
+            C_sensor=w[:-1],
+            C_monitor=w[-1:],
+            rayleigh=(a, b),
+            patch_names=tuple(p.name for p in cfg.patches),
+            sensor_names=tuple(p.name for p in cfg.sensors),
+            monitor_name=cfg.monitor.name,
+        )
 
     def static_deflection(self, voltages: np.ndarray) -> np.ndarray:
         """Static z-displacement (m) at the N scalar DOFs for constant patch voltages (V)."""

@@ -20,8 +20,9 @@ class PointEvaluator:
     def __init__(self, mesh_p: np.ndarray, mesh_t: np.ndarray) -> None:
         # Probes evaluate the basis at the points themselves: a one-point quadrature keeps the
         # basis set-up (per-element quadrature data) from costing more than the evaluation.
-        self._basis = Basis(MeshHex(mesh_p, mesh_t), ELEMENT(),
-                            quadrature=(np.full((3, 1), 0.5), np.ones(1)))
+        self._basis = Basis(
+            MeshHex(mesh_p, mesh_t), ELEMENT(), quadrature=(np.full((3, 1), 0.5), np.ones(1))
+        )
         self._finder = self._basis.mesh.element_finder(mapping=self._basis.mapping)
 
     @property

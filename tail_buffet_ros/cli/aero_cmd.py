@@ -13,6 +13,7 @@ from ..aero.aeroelastic import divergence_speed, pk_solution, stability_sweep
 from ..aero.gaf import fin_grid, lift_curve_slope
 from ..aero.model import AeroModel, build_aero_model, cached_fit
 from ..io.config import TailConfig
+from ..io.export import write_arrays
 
 log = logging.getLogger(__name__)
 
@@ -55,25 +56,25 @@ def fit_study(model: AeroModel, max_lag: int, use_cache: bool) -> list[dict[str,
 def export_aero(path: Path, model: AeroModel) -> Path:
     """The tabulated GAFs and the fit in the form of Eq. (21)."""
     a, fit = model.config.aero, model.rfa
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(
+    return write_arrays(
         path,
-        k=model.table.k,
-        Q=model.table.Q,
-        Q0=model.table.Q0,
-        A0=fit.A0,
-        A1=fit.A1,
-        A2=fit.A2,
-        D=fit.D,
-        E=fit.E,
-        R=np.diag(fit.R),
-        b_ref=model.table.b_ref,
-        V=a.airspeed,
-        q_dyn=a.dynamic_pressure,
-        method=fit.method,
-        n_lag=fit.n_lag,
+        dict(
+            k=model.table.k,
+            Q=model.table.Q,
+            Q0=model.table.Q0,
+            A0=fit.A0,
+            A1=fit.A1,
+            A2=fit.A2,
+            D=fit.D,
+            E=fit.E,
+            R=np.diag(fit.R),
+            b_ref=model.table.b_ref,
+            V=a.airspeed,
+            q_dyn=a.dynamic_pressure,
+            method=fit.method,
+            n_lag=fit.n_lag,
+        ),
     )
-    return path
 
 
 def _speed(value: float | None) -> float | None:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..buffet.model import BuffetModel, build_buffet_model
 from ..io.config import TailConfig
+from ..io.export import write_arrays
 from ..io.psd_file import write_cross_spectrum
 from ..structure.modal import Structure
 
@@ -37,18 +38,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def export_buffet(path: Path, model: BuffetModel) -> Path:
     """Target spectrum and state space of the buffet loads."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    f = model.filters
-    np.savez(
-        path,
-        omega=model.spectrum.omega,
-        S_FF=model.spectrum.S,
-        points=model.spectrum.points,
-        A_w=f.A_w,
-        B_w=f.B_w,
-        C_w=f.C_w,
-    )
-    return path
+    f, s = model.filters, model.spectrum
+    arrays = {
+        "omega": s.omega,
+        "S_FF": s.S,
+        "points": s.points,
+        "A_w": f.A_w,
+        "B_w": f.B_w,
+        "C_w": f.C_w,
+    }
+    return write_arrays(path, arrays)
 
 
 def run_buffet(args: argparse.Namespace) -> dict[str, Any]:

@@ -21,6 +21,7 @@ from ..control_design.pipeline import (
 from ..control_design.synthesis import CONTROLLERS, Controller
 from ..control_design.tuning import Tuned
 from ..io.config import TailConfig
+from ..io.export import write_arrays
 from ..simulation.fast import WindowedLoop
 from ..simulation.integrate import (
     discrete_loop,
@@ -40,14 +41,18 @@ def _with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
     return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, controller=name))
 
 
-def add_design_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``design``."""
+def _add_controller_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--controller",
         choices=CONTROLLERS,
         default=None,
         help="controller (default: control.controller of the config)",
     )
+
+
+def add_design_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``design``."""
+    _add_controller_argument(parser)
     parser.add_argument(
         "--export",
         type=Path,
@@ -59,12 +64,7 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``simulate``."""
-    parser.add_argument(
-        "--controller",
-        choices=CONTROLLERS,
-        default=None,
-        help="controller (default: control.controller of the config)",
-    )
+    _add_controller_argument(parser)
     parser.add_argument(
         "--duration",
         type=float,
@@ -99,14 +99,7 @@ def export_design(path: Path, problem: ControlProblem, tuned: Tuned) -> Path:
         "controller": np.array(tuned.controller.name),
         "full_state": np.array(tuned.controller.full_state),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix == ".mat":
-        import scipy.io
-
-        scipy.io.savemat(path, arrays)
-    else:
-        np.savez(path, **arrays)
-    return path
+    return write_arrays(path, arrays)
 
 
 def design_summary(problem: ControlProblem, tuned: Tuned, limit: float) -> dict[str, Any]:

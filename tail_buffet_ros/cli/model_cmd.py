@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..io.config import TailConfig
+from ..io.export import write_arrays
 from ..structure.mesh import patch_corners
 from ..structure.modal import ModalModel, Structure
 
@@ -44,25 +45,26 @@ def static_patterns(n_patches: int) -> dict[str, np.ndarray]:
 def export_modal_model(path: Path, modal: ModalModel, structure: Structure) -> Path:
     """Write the modal model of Eqs. (15)-(17) as ``.npz`` (no pickles)."""
     fe = structure.fe
-    np.savez(
+    return write_arrays(
         path,
-        omega=modal.omega,
-        freq_hz=modal.freq_hz,
-        M=modal.M,
-        C=modal.C,
-        K=modal.K,
-        B_piezo=modal.B_piezo,
-        C_sensor=modal.C_sensor,
-        C_monitor=modal.C_monitor,
-        rayleigh=np.array(modal.rayleigh),
-        patch_names=np.array(modal.patch_names),
-        sensor_names=np.array(modal.sensor_names),
-        monitor_name=np.array(modal.monitor_name),
-        freq_open_hz=fe.freq_open_hz,
-        capacitance_blocked=fe.capacitance_blocked,
-        patch_area=fe.patch_area,
+        dict(
+            omega=modal.omega,
+            freq_hz=modal.freq_hz,
+            M=modal.M,
+            C=modal.C,
+            K=modal.K,
+            B_piezo=modal.B_piezo,
+            C_sensor=modal.C_sensor,
+            C_monitor=modal.C_monitor,
+            rayleigh=np.array(modal.rayleigh),
+            patch_names=np.array(modal.patch_names),
+            sensor_names=np.array(modal.sensor_names),
+            monitor_name=np.array(modal.monitor_name),
+            freq_open_hz=fe.freq_open_hz,
+            capacitance_blocked=fe.capacitance_blocked,
+            patch_area=fe.patch_area,
+        ),
     )
-    return path
 
 
 def write_plots(out: Path, structure: Structure, modal: ModalModel) -> list[Path]:

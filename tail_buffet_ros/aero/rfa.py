@@ -18,6 +18,7 @@ Roger: the linear least squares for fixed roots, roots optimised by variable pro
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -311,7 +312,7 @@ def fit_minimum_state(table: GAFTable, n_lag: int, match_k0: bool = True) -> Rat
         rel_error=np.nan,
     )
     error = weighted_error(approx.evaluate(table.k), table.Q, W)
-    return RationalApproximation(**{**approx.__dict__, "rel_error": error})
+    return dataclasses.replace(approx, rel_error=error)
 
 
 def fit_rfa(

@@ -172,10 +172,10 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     settle = int(round(s.settle_s * s.rate_hz))
     limit = cfg.control.voltage_limit
     results, loops = {}, {}
+    xi = white_noise(seed, n_steps, problem.plant.n_states)  # the same sequence for both loops
     for label, t in (("open", off), ("closed", tuned)):
         dplant = discretize_plant(problem.plant, t.controller, dt)
         dctrl = discretize_controller(t.controller, dt)
-        xi = white_noise(seed, n_steps, dplant.L.shape[1])  # the same sequence for both
         loops[label] = discrete_loop(dplant, dctrl, s.delay_samples)
         results[label] = WindowedLoop(loops[label]).run(xi, limit)
     rms = {k: float(np.sqrt(np.mean(r.z_A[settle:] ** 2))) for k, r in results.items()}

@@ -212,45 +212,10 @@ def test_simulate_json(coarse_control_config, capsys):
 
 
 def test_placement_two_sensors(coarse_control_config, capsys, tmp_path):
-    assert (
-        main(
-            [
-                "placement",
-                "--config",
-                str(coarse_control_config),
-                "--n-sensors",
-                "2",
-                "--json",
-                "--chord-fractions",
-                "0.2",
-                "0.8",
-                "--span-fractions",
-                "0.7",
-                "1.0",
-                "--out",
-                str(tmp_path),
-            ]
-        )
-        == 0
-    )
+    grid = ["--chord-fractions", "0.2", "0.8", "--span-fractions", "0.7", "1.0"]
+    command = ["placement", "--config", str(coarse_control_config), *grid]
+    assert main([*command, "--n-sensors", "2", "--json", "--out", str(tmp_path)]) == 0
     s = json.loads(capsys.readouterr().out)
     assert len(s["greedy"]) == 2 and len(s["candidates"]) == 4
     assert s["greedy"][1]["reduction_pct"] > 0 and (tmp_path / "placement.png").stat().st_size > 0
-    assert (
-        main(
-            [
-                "placement",
-                "--config",
-                str(coarse_control_config),
-                "--n-sensors",
-                "5",
-                "--chord-fractions",
-                "0.2",
-                "0.8",
-                "--span-fractions",
-                "0.7",
-                "1.0",
-            ]
-        )
-        == 2
-    )
+    assert main([*command, "--n-sensors", "5"]) == 2

@@ -36,6 +36,9 @@ setup(
     entry_points={
         "console_scripts": [
             "tail-buffet = tail_buffet_ros.cli.main:main",
+            "plant_node = tail_buffet_ros.nodes.plant_node:main",
+            "controller_node = tail_buffet_ros.nodes.controller_node:main",
+            "recorder_node = tail_buffet_ros.nodes.recorder_node:main",
         ],
     },
 )

@@ -368,3 +368,65 @@ def plot_placement(
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title("greedy sensor placement (cumulative sof reduction)", fontsize=10)
     return _save(fig, path)
+
+
+def plot_replay_displacement(
+    path: Path, t: np.ndarray, z: np.ndarray, switch_s: float | None, settle_s: float
+) -> Path:
+    """Recorded displacement at A, open and closed loop coloured, the switch marked and the
+    settling intervals left out of the statistics shaded."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    on = np.zeros(t.shape, bool) if switch_s is None else t >= switch_s
+    ax.plot(t[~on], 1e3 * z[~on], lw=0.6, color="C0", label="control off")
+    if on.any():
+        ax.plot(t[on], 1e3 * z[on], lw=0.6, color="C1", label="control on")
+    starts = [t[0]] + ([] if switch_s is None else [switch_s])
+    for k, start in enumerate(starts):
+        ax.axvspan(
+            start, start + settle_s, color="grey", alpha=0.15, label="settling" if k == 0 else None
+        )
+    if switch_s is not None:
+        ax.axvline(switch_s, color="k", ls="--", lw=0.8, label=f"switch at {switch_s:.3f} s")
+    ax.set_xlabel("plant time (s)")
+    ax.set_ylabel("z_A (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(fig, path)
+
+
+def plot_replay_psd(
+    path: Path,
+    f: np.ndarray,
+    spectra: dict[str, np.ndarray],
+    first_mode_hz: float | None,
+) -> Path:
+    """Welch PSDs of the recorded z_A per segment (one-sided), the first mode marked."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for label, g in spectra.items():
+        ax.semilogy(f[1:], g[1:], lw=0.8, label=label)  # no DC bin: the mean is removed
+    if first_mode_hz is not None:
+        ax.axvline(
+            first_mode_hz, color="grey", lw=0.8, ls=":", label=f"first mode {first_mode_hz:.2f} Hz"
+        )
+    ax.set_xlim(0, min(f[-1], 200.0))
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("G_zz (m^2/Hz, one-sided)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_latency_histogram(path: Path, latencies_s: np.ndarray, p50: float, p99: float) -> Path:
+    """Histogram of round-trip latencies (log counts) with the median and 99th percentile."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.hist(1e3 * latencies_s, bins=100, log=True, color="C0")
+    for value, label, ls in ((p50, "p50", "--"), (p99, "p99", ":")):
+        ax.axvline(1e3 * value, color="k", ls=ls, lw=1.0, label=f"{label} {1e3 * value:.3g} ms")
+    ax.set_xlabel("sensor sample to command, as recorded (ms)")
+    ax.set_ylabel("commands")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _save(fig, path)

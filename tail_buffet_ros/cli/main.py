@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence
 
 from ..exceptions import ConfigError, DataFileError, DimensionError
 from ..io.config import load_config
-from . import aero_cmd, buffet_cmd, control_cmd, model_cmd, placement_cmd
+from . import aero_cmd, analyze_cmd, buffet_cmd, control_cmd, model_cmd, placement_cmd
 
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
@@ -50,6 +50,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "greedy velocity-sensor placement for the best static output feedback",
         placement_cmd.run_placement,
         placement_cmd.add_arguments,
+    ),
+    "analyze": (
+        "statistics and plots of a recorded SIL run (MCAP): rms reduction, latency, losses",
+        analyze_cmd.run_analyze,
+        analyze_cmd.add_arguments,
     ),
 }
 

@@ -2,10 +2,9 @@
 
 Schemas are ``ros2msg`` text: the type's ``.msg`` file followed by each nested type's definition,
 each introduced by a line of 80 ``=`` and ``MSG: pkg/Type`` (rosbag2's convention;
-mcap-ros2-support
-does not generate it). The ``.msg`` files come from the installed ROS packages (the ament prefixes,
-which include the Python prefix where the PyPI wheels install them). Chunks are zstd-compressed;
-``close()`` writes the summary, so a finalised file is complete.
+mcap-ros2-support does not generate it). The ``.msg`` files come from the installed ROS packages
+(the ament prefixes, which include the Python prefix where the PyPI wheels install them). Chunks
+are zstd-compressed; ``close()`` writes the summary, so a finalised file is complete.
 """
 
 from __future__ import annotations
@@ -98,6 +97,8 @@ class McapLog:
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
         self.counts: dict[str, int] = {}
+        self.start_ns: int | None = None  # log times of the first and the last message
+        self.end_ns: int | None = None
         self.closed = False
 
     def add_channel(self, topic: str, type_name: str, qos_yaml: str = "") -> int:
@@ -131,6 +132,9 @@ class McapLog:
         )
         self._sequence[topic] += 1
         self.counts[topic] += 1
+        if self.start_ns is None:
+            self.start_ns = log_time_ns
+        self.end_ns = log_time_ns
 
     def close(self) -> None:
         """Write the summary and close the file (idempotent)."""

@@ -2,7 +2,9 @@
 
 Sensor samples and voltage commands travel as ``sensor_msgs/JointState``: named channels (the
 config's sensor and patch names), the sensor z-velocities in ``velocity`` (m/s), the voltages in
-``effort`` (V), and the stamp of the plant sample they belong to. A received message that does not
+``effort`` (V), and the stamp of the plant sample they belong to. The monitor is a JointState
+too: channel ``<monitor>.z`` (displacement, m) then ``<patch>.V`` (applied voltages, V) in
+``position``. A received message that does not
 match (names, lengths, NaN or infinite values, magnitudes beyond the plausible range) raises
 :class:`MessageRejected` with the reason; nodes count and skip it, they never crash on it.
 """
@@ -16,6 +18,7 @@ import numpy as np
 from .ros_env import prepare_environment
 
 prepare_environment()  # before any ROS import
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 #: Largest plausible sensor velocity (m/s) and voltage command (V) of a received message.
@@ -39,6 +42,11 @@ def stamp_of(time_s: float) -> tuple[int, int]:
     return total // 1_000_000_000, total % 1_000_000_000
 
 
+def sample_index(sec: int, nanosec: int, dt: float) -> int:
+    """The plant sample k of a stamp t_k = k dt."""
+    return int(round((sec + nanosec * 1e-9) / dt))
+
+
 def sensors_message(names: Sequence[str], velocities: np.ndarray, time_s: float) -> JointState:
     """The sensor sample of plant time ``time_s``."""
     msg = JointState(name=list(names), velocity=[float(v) for v in velocities])
@@ -51,6 +59,26 @@ def voltages_message(
     """The voltage command answering the sensor sample stamped (sec, nanosec)."""
     msg = JointState(name=list(names), effort=[float(v) for v in voltages])
     return _stamp(msg, sec, nanosec)
+
+
+def monitor_names(monitor: str, patches: Sequence[str]) -> list[str]:
+    """Channels of the monitor message."""
+    return [f"{monitor}.z"] + [f"{p}.V" for p in patches]
+
+
+def monitor_message(
+    names: Sequence[str], z: float, applied: np.ndarray, time_s: float
+) -> JointState:
+    """Displacement at the monitor point and the voltages applied over the sample."""
+    msg = JointState(name=list(names), position=[float(z)] + [float(v) for v in applied])
+    return _stamp(msg, *stamp_of(time_s))
+
+
+def clock_message(time_s: float) -> Clock:
+    """``/clock`` at plant time ``time_s``."""
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = stamp_of(time_s)
+    return msg
 
 
 def _values(

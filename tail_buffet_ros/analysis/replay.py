@@ -1,0 +1,497 @@
+"""Replay analysis of a recorded SIL run: an MCAP file of the suite's topics, no ROS needed.
+
+The file is read in one streaming pass (``mcap.stream_reader``) and decoded with ``mcap_ros2``,
+so it works without rclpy and also on a file whose recorder was killed before finalising it (the
+messages before the cut are used). What the nodes write:
+
+- ``/tail/monitor`` (JointState, one per plant sample k, stamp t_k): ``<point>.z`` the displacement
+  at the monitor point (m), then ``<patch>.V`` the voltages applied over [t_k, t_k+1) (V);
+- ``/tail/sensors`` (JointState, stamp t_k) and ``/tail/voltage_cmd`` (JointState, stamped with
+  the sensor sample it answers): only stamps and log times are used here (losses, latency);
+- ``/diagnostics`` (DiagnosticArray): the last status of each node;
+- the metadata record ``tail_buffet_ros`` (strings such as ``rate_hz``, ``controller``).
+
+Times are plant (sim) time from the stamps; latencies come from the log times, i.e. when the
+recorder received each message.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import scipy.signal
+from mcap.records import Channel, McapRecord, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+from ..exceptions import DataFileError
+
+log = logging.getLogger(__name__)
+
+SENSORS = "/tail/sensors"
+COMMANDS = "/tail/voltage_cmd"
+MONITOR = "/tail/monitor"
+DIAGNOSTICS = "/diagnostics"
+METADATA_NAME = "tail_buffet_ros"
+
+#: Shortest segment (s) whose rms is reported; a shorter one says more about its transient.
+MIN_SEGMENT_S = 1.0
+#: Sensor samples at the end of a record that may lack their command only because the recorder
+#: stopped first; they are not counted as lost.
+END_MARGIN_SAMPLES = 10
+#: The first mode is the highest open-loop PSD peak below this frequency (Hz).
+FIRST_MODE_MAX_HZ = 20.0
+#: Half-width of the band around the first mode where the PSD peaks are compared (fraction).
+FIRST_MODE_BAND = 0.3
+#: Welch segment length (samples), capped by the shorter of the two segments.
+NPERSEG = 4096
+
+
+class MalformedMessage(ValueError):
+    """A decoded message does not have the recording contract's content; the text says why."""
+
+
+@dataclass
+class Stamped:
+    """Stamps (ns, plant time) and log times (ns, recorder wall clock) of one topic."""
+
+    stamps_ns: np.ndarray
+    log_ns: np.ndarray
+
+
+@dataclass
+class MonitorSeries:
+    """Monitor samples sorted by stamp: t (s), z (m) and applied voltages V (n x n_patches)."""
+
+    t: np.ndarray
+    z: np.ndarray
+    V: np.ndarray
+    stamps_ns: np.ndarray
+    point: str
+    patches: list[str]
+
+
+@dataclass
+class Recording:
+    """What a recording holds, decoded and checked."""
+
+    path: Path
+    metadata: dict[str, str]
+    messages: dict[str, int]
+    skipped: dict[str, int]
+    monitor: MonitorSeries
+    sensors: Stamped
+    commands: Stamped
+    diagnostics: dict[str, dict[str, Any]]
+    diagnostic_status: dict[str, dict[str, Any]]
+
+
+@dataclass
+class Analysis:
+    """The summary of a recording and the arrays its plots need."""
+
+    summary: dict[str, Any]
+    monitor: MonitorSeries
+    switch_s: float | None
+    settle_s: float
+    latencies_s: np.ndarray
+    psd: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    first_mode_hz: float | None
+
+
+# -- reading -------------------------------------------------------------------------------------
+def iter_records(path: Path) -> Iterator[McapRecord]:
+    """The records of an MCAP file in file order (chunks decompressed).
+
+    A file cut short (no summary: a recorder killed before finalising) yields the records before
+    the cut, with a warning. Raises DataFileError for a file that cannot be opened or read as MCAP.
+    """
+    try:
+        f = open(path, "rb")
+    except OSError as err:
+        raise DataFileError(f"{path}: cannot open the recording ({err.strerror})") from err
+    with f:
+        size, n = os.fstat(f.fileno()).st_size, 0
+        if size == 0:
+            raise DataFileError(f"{path}: empty file, not an MCAP recording")
+        try:
+            for record in StreamReader(f).records:
+                n += 1
+                yield record
+        # A cut shows as whatever the parser meets in the partial record (short struct, zstd
+        # error, EndOfFile); it is a cut when the header was read and the file is exhausted.
+        except Exception as err:
+            if n == 0 or f.tell() < size:
+                why = str(err) or type(err).__name__
+                raise DataFileError(f"{path}: not a readable MCAP file ({why})") from err
+            log.warning("%s ends early (recording not finalised?): using what precedes", path)
+
+
+def stamp_ns(msg: Any) -> int:
+    """header.stamp of a decoded message in integer nanoseconds (exact, for matching)."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def monitor_sample(msg: Any) -> tuple[str, float, list[float], list[str]]:
+    """(point, z, applied voltages, patch names) of a monitor message; MalformedMessage if its
+    names and positions do not match or a value is not finite."""
+    names, values = list(msg.name), [float(v) for v in msg.position]
+    if len(values) != len(names):
+        raise MalformedMessage(f"{len(values)} positions for {len(names)} names")
+    z_idx = [i for i, n in enumerate(names) if n.endswith(".z")]
+    v_idx = [i for i, n in enumerate(names) if n.endswith(".V")]
+    if len(z_idx) != 1 or not v_idx:
+        raise MalformedMessage(f"names {names}: expected one '<point>.z' and '<patch>.V' entries")
+    if not all(math.isfinite(v) for v in values):
+        raise MalformedMessage(f"non-finite values {values}")
+    return (
+        names[z_idx[0]][:-2],
+        values[z_idx[0]],
+        [values[i] for i in v_idx],
+        [names[i][:-2] for i in v_idx],
+    )
+
+
+def checked_stamp(msg: Any, field: str) -> int:
+    """Stamp of a JointState whose ``field`` has one value per name, else MalformedMessage."""
+    n_values, n_names = len(getattr(msg, field)), len(msg.name)
+    if n_names == 0 or n_values != n_names:
+        raise MalformedMessage(f"{n_values} {field} values for {n_names} names")
+    return stamp_ns(msg)
+
+
+def parse_value(text: str) -> float | str:
+    """A diagnostic value as a float where it is a finite number, else the string (JSON-safe)."""
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return value if math.isfinite(value) else text
+
+
+class _Collector:
+    """Accumulates the decoded content of one pass over the records."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.factory = DecoderFactory()
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.decoders: dict[int, Callable[[bytes], Any]] = {}
+        self.metadata: dict[str, str] = {}
+        self.messages: dict[str, int] = {}
+        self.skipped: dict[str, int] = {}
+        self.reasons: dict[str, str] = {}
+        self.monitor: list[tuple[int, int, float, list[float]]] = []
+        self.channel_names: tuple[str, list[str]] | None = None
+        self.stamps: dict[str, list[tuple[int, int]]] = {SENSORS: [], COMMANDS: []}
+        self.last_status: dict[str, tuple[int, Any]] = {}
+
+    def add(self, record: McapRecord) -> None:
+        """Take one record; a message that fails to decode or check is counted, not raised."""
+        if isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            self.channels[record.id] = record
+        elif isinstance(record, Metadata) and record.name == METADATA_NAME:
+            self.metadata.update(record.metadata)
+        elif isinstance(record, Message) and record.channel_id in self.channels:
+            topic = self.channels[record.channel_id].topic
+            self.messages[topic] = self.messages.get(topic, 0) + 1
+            handler = self.HANDLERS.get(topic)
+            if handler is not None:
+                try:
+                    handler(self, self._decode(record), record.log_time)
+                except Exception as err:  # anything a malformed payload raises: count, go on
+                    self.skipped[topic] = self.skipped.get(topic, 0) + 1
+                    self.reasons.setdefault(topic, f"{type(err).__name__}: {err}")
+
+    def _decode(self, message: Message) -> Any:
+        decoder = self.decoders.get(message.channel_id)
+        if decoder is None:
+            channel = self.channels[message.channel_id]
+            decoder = self.factory.decoder_for(
+                channel.message_encoding, self.schemas.get(channel.schema_id)
+            )
+            if decoder is None:
+                raise MalformedMessage(f"no ros2msg/cdr decoder for channel {channel.topic}")
+            self.decoders[message.channel_id] = decoder
+        return decoder(message.data)
+
+    def _on_monitor(self, msg: Any, log_time: int) -> None:
+        point, z, volts, patches = monitor_sample(msg)
+        if self.channel_names is None:
+            self.channel_names = (point, patches)
+        elif self.channel_names != (point, patches):
+            raise MalformedMessage(f"channels {point}, {patches} differ from the first message")
+        self.monitor.append((stamp_ns(msg), log_time, z, volts))
+
+    def _on_sensors(self, msg: Any, log_time: int) -> None:
+        self.stamps[SENSORS].append((checked_stamp(msg, "velocity"), log_time))
+
+    def _on_commands(self, msg: Any, log_time: int) -> None:
+        self.stamps[COMMANDS].append((checked_stamp(msg, "effort"), log_time))
+
+    def _on_diagnostics(self, msg: Any, log_time: int) -> None:
+        for st in msg.status:
+            if st.name not in self.last_status or log_time >= self.last_status[st.name][0]:
+                self.last_status[st.name] = (log_time, st)
+
+    HANDLERS = {
+        MONITOR: _on_monitor,
+        SENSORS: _on_sensors,
+        COMMANDS: _on_commands,
+        DIAGNOSTICS: _on_diagnostics,
+    }
+
+
+def first_per_stamp(stamps_ns: np.ndarray, log_ns: np.ndarray) -> np.ndarray:
+    """Indices of the earliest-logged message of each distinct stamp, in stamp order."""
+    order = np.lexsort((log_ns, stamps_ns))
+    sorted_stamps = stamps_ns[order]
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = sorted_stamps[1:] != sorted_stamps[:-1]
+    return order[first]
+
+
+def _stamped(pairs: list[tuple[int, int]]) -> Stamped:
+    arr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return Stamped(arr[:, 0], arr[:, 1])
+
+
+def _monitor_series(c: _Collector) -> MonitorSeries:
+    if not c.monitor:
+        found = ", ".join(sorted(c.messages)) or "no messages"
+        what = "no valid messages on" if MONITOR in c.messages else "no topic"
+        raise DataFileError(f"{c.path}: {what} {MONITOR} (found: {found})")
+    stamps = np.array([m[0] for m in c.monitor], dtype=np.int64)
+    keep = first_per_stamp(stamps, np.array([m[1] for m in c.monitor], dtype=np.int64))
+    if len(keep) < len(stamps):
+        log.warning("%s: %d repeated monitor stamps ignored", c.path, len(stamps) - len(keep))
+    if len(keep) < 2:
+        raise DataFileError(f"{c.path}: one valid {MONITOR} sample; need at least two")
+    point, patches = c.channel_names
+    return MonitorSeries(
+        t=stamps[keep] * 1e-9,
+        z=np.array([c.monitor[i][2] for i in keep]),
+        V=np.array([c.monitor[i][3] for i in keep]),
+        stamps_ns=stamps[keep],
+        point=point,
+        patches=patches,
+    )
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Decode a recording; malformed messages are skipped and counted (with a warning).
+
+    Raises DataFileError when the file is missing, is not MCAP, or has no valid monitor data.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataFileError(f"{path}: no such recording file")
+    c = _Collector(path)
+    for record in iter_records(path):
+        c.add(record)
+    for topic, n in c.skipped.items():
+        log.warning(
+            "%s: %d malformed %s messages skipped (first: %s)", path, n, topic, c.reasons[topic]
+        )
+    statuses = {name: st for name, (_, st) in c.last_status.items()}
+    return Recording(
+        path=path,
+        metadata=dict(c.metadata),
+        messages=c.messages,
+        skipped=c.skipped,
+        monitor=_monitor_series(c),
+        sensors=_stamped(c.stamps[SENSORS]),
+        commands=_stamped(c.stamps[COMMANDS]),
+        diagnostics={
+            name: {kv.key: parse_value(kv.value) for kv in st.values}
+            for name, st in statuses.items()
+        },
+        diagnostic_status={
+            name: {"level": int(st.level), "message": st.message} for name, st in statuses.items()
+        },
+    )
+
+
+# -- statistics ----------------------------------------------------------------------------------
+def sample_rate(stamps_ns: np.ndarray, metadata: dict[str, str]) -> float:
+    """The plant rate (Hz): metadata ``rate_hz`` when it is a positive number, else from the
+    median stamp step (robust to a few gaps)."""
+    value = parse_value(metadata.get("rate_hz", ""))
+    if isinstance(value, float) and value > 0:
+        return value
+    steps = np.diff(stamps_ns)
+    if steps.size == 0 or np.median(steps) <= 0:
+        raise ValueError("need at least two distinct stamps to tell the sample rate")
+    return 1e9 / float(np.median(steps))
+
+
+def switch_time(t: np.ndarray, V: np.ndarray) -> float | None:
+    """Time of the first sample whose applied voltages are not all exactly zero (control on)."""
+    on = np.flatnonzero(np.any(V != 0.0, axis=1))
+    return float(t[on[0]]) if on.size else None
+
+
+def segments(
+    t: np.ndarray, switch_s: float | None, settle_s: float
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Masks of the open segment [t_0 + settle, switch) and the closed one [switch + settle,
+    end]; no closed segment without a switch."""
+    open_mask = (t >= t[0] + settle_s) & (t < (np.inf if switch_s is None else switch_s))
+    closed_mask = None if switch_s is None else t >= switch_s + settle_s
+    return open_mask, closed_mask
+
+
+def long_enough(mask: np.ndarray | None, rate_hz: float, label: str) -> bool:
+    """Whether a segment lasts MIN_SEGMENT_S or more; a warning when it exists but is shorter."""
+    if mask is None:
+        return False
+    duration = np.count_nonzero(mask) / rate_hz
+    if duration < MIN_SEGMENT_S:
+        log.warning(
+            "%s segment lasts %.3g s (< %g s): its statistics are null",
+            label,
+            duration,
+            MIN_SEGMENT_S,
+        )
+        return False
+    return True
+
+
+def rms(x: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """Root mean square (about zero, as the paper's statistics)."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def missing_samples(stamps_ns: np.ndarray, rate_hz: float) -> int:
+    """Sample indices k = t rate absent between the first and last received sample."""
+    if stamps_ns.size == 0:
+        return 0
+    k = np.unique(np.round(stamps_ns * (rate_hz * 1e-9)).astype(np.int64))
+    return int(k[-1] - k[0] + 1 - k.size)
+
+
+def command_matching(sensors: Stamped, commands: Stamped) -> dict[str, Any]:
+    """Commands against the sensor samples they answer (matched by exact stamp).
+
+    Returns ``latencies_s``: for each answered sample, log time of its first command minus log
+    time of the sample (both as the recorder saw them: a round trip through the controller);
+    ``lost``: samples without a command, except the last END_MARGIN_SAMPLES; ``duplicates``:
+    further commands for an answered sample; ``unmatched``: commands whose stamp is no sensor
+    sample (e.g. the watchdog's zeros, stamped with the controller's clock).
+    """
+    s_idx = first_per_stamp(sensors.stamps_ns, sensors.log_ns)
+    c_idx = first_per_stamp(commands.stamps_ns, commands.log_ns)
+    s_stamps, c_stamps = sensors.stamps_ns[s_idx], commands.stamps_ns[c_idx]
+    _, i_s, i_c = np.intersect1d(s_stamps, c_stamps, assume_unique=True, return_indices=True)
+    latencies = (commands.log_ns[c_idx[i_c]] - sensors.log_ns[s_idx[i_s]]) * 1e-9
+    answered = np.isin(commands.stamps_ns, s_stamps)
+    considered = s_stamps[: max(len(s_stamps) - END_MARGIN_SAMPLES, 0)]
+    return {
+        "latencies_s": latencies,
+        "lost": int(np.count_nonzero(~np.isin(considered, c_stamps))),
+        "duplicates": int(np.count_nonzero(answered) - i_c.size),
+        "unmatched": int(np.count_nonzero(~answered)),
+    }
+
+
+def welch_segments(
+    z_open: np.ndarray, z_closed: np.ndarray, rate_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One-sided Welch PSDs (m^2/Hz) of both segments with the same segment length, so their
+    peaks compare at the same resolution: (f, G_open, G_closed)."""
+    nperseg = min(NPERSEG, z_open.size, z_closed.size)
+    f, g_open = scipy.signal.welch(z_open, fs=rate_hz, nperseg=nperseg)
+    _, g_closed = scipy.signal.welch(z_closed, fs=rate_hz, nperseg=nperseg)
+    return f, g_open, g_closed
+
+
+def first_mode(
+    f: np.ndarray, g_open: np.ndarray, max_hz: float = FIRST_MODE_MAX_HZ
+) -> float | None:
+    """Frequency of the highest open-loop PSD peak (a local maximum) below ``max_hz``."""
+    below = f < max_hz
+    peaks, _ = scipy.signal.find_peaks(g_open[below])
+    return float(f[peaks[np.argmax(g_open[peaks])]]) if peaks.size else None
+
+
+def peak_reduction_pct(
+    f: np.ndarray, g_open: np.ndarray, g_closed: np.ndarray, f1: float
+) -> float:
+    """Reduction (%) of the PSD maximum within +-FIRST_MODE_BAND of f1 (the closed-loop peak
+    may move a little in frequency)."""
+    band = np.abs(f - f1) <= FIRST_MODE_BAND * f1
+    return float(100 * (1 - g_closed[band].max() / g_open[band].max()))
+
+
+def _optional(x: Any) -> float | None:
+    return None if x is None else float(x)
+
+
+def analyze(rec: Recording, settle_s: float, switch_s: float | None = None) -> Analysis:
+    """Statistics of a recording: rms at the monitor point before and after the switch to closed
+    loop (after ``settle_s`` each), voltages, PSD peak of the first mode, command losses and
+    round-trip latency, the nodes' last diagnostics. ``switch_s`` (plant time) overrides the
+    detected switch (the first nonzero applied voltage)."""
+    if not settle_s >= 0:
+        raise ValueError(f"settle time {settle_s} s must be >= 0")
+    m = rec.monitor
+    rate = sample_rate(m.stamps_ns, rec.metadata)
+    switch = switch_time(m.t, m.V) if switch_s is None else float(switch_s)
+    if switch is None:
+        log.info("no nonzero applied voltage: open loop only")
+    open_mask, closed_mask = segments(m.t, switch, settle_s)
+    has_open = long_enough(open_mask, rate, "open-loop")
+    has_closed = long_enough(closed_mask, rate, "closed-loop")
+    rms_open = float(rms(m.z[open_mask])) if has_open else None
+    rms_closed = float(rms(m.z[closed_mask])) if has_closed else None
+    psd = f1 = peak_pct = None
+    if has_open and has_closed:
+        psd = welch_segments(m.z[open_mask], m.z[closed_mask], rate)
+        f1 = first_mode(psd[0], psd[1])
+        peak_pct = None if f1 is None else peak_reduction_pct(*psd, f1)
+    cmd = command_matching(rec.sensors, rec.commands)
+    lat = cmd["latencies_s"]
+    p50, p99 = np.percentile(lat, [50, 99]) if lat.size else (None, None)
+    has_sensors = rec.sensors.stamps_ns.size > 0
+    summary = {
+        "file": str(rec.path),
+        "rms_open": rms_open,
+        "rms_closed": rms_closed,
+        "reduction_pct": (
+            100 * (1 - rms_closed / rms_open) if rms_open and rms_closed is not None else None
+        ),
+        "first_mode_hz": f1,
+        "first_mode_psd_peak_reduction_pct": peak_pct,
+        "max_abs_voltage": float(np.max(np.abs(m.V))),
+        "monitor_point": m.point,
+        "patches": m.patches,
+        "rms_voltage": ([float(v) for v in rms(m.V[closed_mask], axis=0)] if has_closed else None),
+        "switch_time_s": switch,
+        "settle_s": float(settle_s),
+        "duration_s": float(m.t[-1] - m.t[0] + 1 / rate),
+        "rate_hz": rate,
+        "n_samples": int(m.t.size),
+        "latency_p50_s": _optional(p50),
+        "latency_p99_s": _optional(p99),
+        "latency_max_s": float(lat.max()) if lat.size else None,
+        "answered_samples": int(lat.size),
+        "lost_commands": cmd["lost"] if has_sensors else None,
+        "missing_samples": missing_samples(rec.sensors.stamps_ns, rate) if has_sensors else None,
+        "duplicate_commands": cmd["duplicates"],
+        "unmatched_commands": cmd["unmatched"],
+        "messages": dict(sorted(rec.messages.items())),
+        "skipped_messages": int(sum(rec.skipped.values())),
+        "diagnostics": rec.diagnostics,
+        "diagnostic_status": rec.diagnostic_status,
+        "metadata": rec.metadata,
+    }
+    return Analysis(summary, m, switch, float(settle_s), lat, psd, f1)

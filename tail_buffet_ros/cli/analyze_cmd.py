@@ -1,0 +1,71 @@
+"""``tail-buffet analyze FILE.mcap``: statistics and plots of a recorded SIL run (no ROS)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..analysis.replay import Analysis, analyze, read_recording
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``analyze``."""
+    parser.add_argument("mcap", type=Path, help="recording (.mcap) of the recorder node")
+    parser.add_argument(
+        "--settle",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds left out after the start and after the switch "
+        "(default: simulation.settle_s of the config)",
+    )
+    parser.add_argument(
+        "--switch-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="plant time of the switch to closed loop (default: the first nonzero applied "
+        "voltage)",
+    )
+
+
+def run_analyze(args: argparse.Namespace) -> dict[str, Any]:
+    """Read and analyse the recording; plots in ``--out``."""
+    settle = args.settle if args.settle is not None else args.tail.simulation.settle_s
+    result = analyze(read_recording(args.mcap), settle, args.switch_time)
+    summary = result.summary
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
+    return summary
+
+
+def replay_plots(out: Path, result: Analysis) -> list[Path]:
+    """Displacement and voltage histories, and when there are data for them, the PSDs of both
+    segments and the latency histogram."""
+    from ..analysis.plots import (
+        plot_latency_histogram,
+        plot_replay_displacement,
+        plot_replay_psd,
+        plot_voltages,
+    )
+
+    m, s = result.monitor, result.summary
+    paths = [
+        plot_replay_displacement(
+            out / "displacement_A.png", m.t, m.z, result.switch_s, result.settle_s
+        ),
+        plot_voltages(out / "voltages.png", m.t, m.V),
+    ]
+    if result.psd is not None:
+        f, g_open, g_closed = result.psd
+        spectra = {"open loop": g_open, "closed loop": g_closed}
+        paths.append(plot_replay_psd(out / "psd_A.png", f, spectra, result.first_mode_hz))
+    if result.latencies_s.size:
+        paths.append(
+            plot_latency_histogram(
+                out / "latency.png", result.latencies_s, s["latency_p50_s"], s["latency_p99_s"]
+            )
+        )
+    return paths

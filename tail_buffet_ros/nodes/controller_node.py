@@ -1,0 +1,178 @@
+"""``controller_node``: piezo voltages from the sensor velocities, one command per sample.
+
+Each valid sensor sample y_k is answered by V_k = C_d x_c + D_d y_k (``ControllerStepper``, the
+sampled controller of ``tail-buffet simulate``) stamped with the sample's stamp, so the plant
+knows which sample it answers. While control is off the answers are zero and the controller
+state rests at zero; switching on (``std_srvs/SetBool`` on ``/tail/control_enable``) starts it
+from rest. A watchdog on the steady clock publishes zero voltages at the sample rate once no
+valid sample has arrived for ``watchdog_periods`` periods (armed by the first sample; stamped
+with the node's clock), and resumes (from rest) when samples
+return. Malformed samples are counted and not answered; a repeated sample (the lockstep plant
+re-sends unanswered ones) gets the same answer again without stepping the controller.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .ros_env import prepare_environment
+
+prepare_environment()  # before any ROS import
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from ..io.config import load_config  # noqa: E402
+from ..simulation.integrate import ControllerStepper  # noqa: E402
+from ..simulation.sampled_models import channels, sampled_controller  # noqa: E402
+from . import runtime  # noqa: E402
+from .msg_convert import MessageRejected, read_sensors, voltages_message  # noqa: E402
+from .parameters import DEFAULT_TAIL, ControllerParameters, declare  # noqa: E402
+
+
+class ControllerNode(Node):
+    """The tuned output-feedback controller on ROS topics."""
+
+    def __init__(self) -> None:
+        super().__init__("controller_node")
+        self.done = Future()  # never completes: runs until stopped
+        p = self.params = declare(self, ControllerParameters)
+        cfg = load_config(None if p.tail_config == DEFAULT_TAIL else p.tail_config)
+        self.get_logger().info("loading the tuned controller (cached)")
+        tuned, dctrl = sampled_controller(cfg, None if p.controller == "config" else p.controller)
+        self.name, self.rho = tuned.controller.name, tuned.controller.rho
+        self.dctrl = dctrl
+        self.stepper = ControllerStepper(dctrl)
+        ch = channels(cfg)
+        self.sensor_names, self.patch_names = ch.sensors, ch.patches
+        self.zeros = np.zeros(len(ch.patches))
+        self.dt = 1.0 / cfg.simulation.rate_hz
+        self.enabled = p.enabled
+        self.watchdog_s = p.watchdog_periods * self.dt
+        self.tripped = False
+        self.last_sample: float | None = None  # the watchdog arms at the first sample
+        self.compute = runtime.Durations()
+        self.counts = dict.fromkeys(
+            (
+                "samples",
+                "commands",
+                "repeated_samples",
+                "stale_samples",
+                "rejected_samples",
+                "watchdog_trips",
+                "zero_commands",
+            ),
+            0,
+        )
+        self.last_key: tuple[int, int] | None = None  # stamp of the last sample answered
+        self.last_command = None
+        self.last_rejection = ""
+        self._rate_mark = (runtime.monotonic(), 0)
+
+        self.pub_cmd = self.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
+        self.create_subscription(JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS)
+        self.create_service(SetBool, "/tail/control_enable", self._on_enable)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.dt, self._watchdog, clock=steady)
+        self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"{self.name} ({dctrl.Ad.shape[0]} states, rho {self.rho:.3g}), control "
+            f"{'on' if self.enabled else 'off'}, watchdog {self.watchdog_s * 1e3:g} ms"
+        )
+
+    def _on_sample(self, msg: JointState) -> None:
+        start = runtime.monotonic()
+        try:
+            y = read_sensors(msg, self.sensor_names)
+        except MessageRejected as err:
+            self.counts["rejected_samples"] += 1
+            self.last_rejection = str(err)
+            return
+        stamp = msg.header.stamp
+        key = (stamp.sec, stamp.nanosec)
+        if self.last_key is not None and key <= self.last_key:
+            # A re-sent sample gets the same answer again (the state must not step twice).
+            if key == self.last_key:
+                self.counts["repeated_samples"] += 1
+                self.pub_cmd.publish(self.last_command)
+            else:
+                self.counts["stale_samples"] += 1
+            return
+        self.last_sample = start
+        if self.tripped:
+            self.tripped = False
+            self.stepper = ControllerStepper(self.dctrl)
+            self.get_logger().info("sensor samples are back: watchdog cleared")
+        command = self.stepper.command(y) if self.enabled else self.zeros
+        self.last_key = key
+        self.last_command = voltages_message(self.patch_names, command, *key)
+        self.pub_cmd.publish(self.last_command)
+        self.counts["samples"] += 1
+        self.counts["commands"] += 1
+        self.compute.add(runtime.monotonic() - start)
+
+    def _watchdog(self) -> None:
+        if self.last_sample is None or runtime.monotonic() - self.last_sample <= self.watchdog_s:
+            return
+        if not self.tripped:
+            self.tripped = True
+            self.counts["watchdog_trips"] += 1
+            self.stepper = ControllerStepper(self.dctrl)  # resume from rest
+            self.last_key = None  # a restarted plant counts its samples from 0 again
+            self.get_logger().warning(
+                f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
+            )
+            self._publish_diagnostics()
+        sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
+        self.pub_cmd.publish(voltages_message(self.patch_names, self.zeros, sec, nanosec))
+        self.counts["zero_commands"] += 1
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+        if request.data != self.enabled:
+            self.stepper = ControllerStepper(self.dctrl)  # start (or stop) from rest
+        self.enabled = bool(request.data)
+        response.success = True
+        response.message = f"control {'on' if self.enabled else 'off'} ({self.name})"
+        self.get_logger().info(response.message)
+        self._publish_diagnostics()
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        now = runtime.monotonic()
+        t_mark, n_mark = self._rate_mark
+        self._rate_mark = (now, self.counts["samples"])
+        values = {
+            "controller": self.name,
+            "rho": self.rho,
+            "enabled": self.enabled,
+            "watchdog": "tripped" if self.tripped else "ok",
+            "rate_hz": (self.counts["samples"] - n_mark) / max(now - t_mark, 1e-9),
+            **self.counts,
+            **self.compute.summary("compute"),
+            "last_rejection": self.last_rejection,
+        }
+        if self.tripped:
+            level, message = runtime.ERROR, "watchdog tripped: no sensor samples, voltages zero"
+        elif self.counts["rejected_samples"]:
+            level, message = runtime.WARN, "counted: rejected_samples"
+        else:
+            level, message = runtime.OK, f"control {'on' if self.enabled else 'off'}"
+        self.pub_diag.publish(runtime.status(self, level, message, values))
+
+    def close(self) -> None:
+        """Nothing to finalise."""
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``controller_node``."""
+    return runtime.run(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

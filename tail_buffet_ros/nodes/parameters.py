@@ -1,0 +1,143 @@
+"""ROS parameters of the nodes: declared from frozen dataclasses, validated like the tail config.
+
+Each node's parameters are one dataclass whose fields carry a default, a range or choices
+(:func:`~tail_buffet_ros.io.schema.spec`) and a description (``help`` in the metadata). A bad value
+raises :class:`ParameterError` naming the node, the parameter and the allowed range; the node
+exits with that message instead of running with it. ``config/nodes.yaml`` documents them all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from ..exceptions import ConfigError
+from ..io.schema import build, describe_range, spec
+
+DEFAULT_TAIL = "default"  # the packaged config/tail_buffet.yaml
+
+
+class ParameterError(ConfigError):
+    """A node parameter is missing, of the wrong type or out of range."""
+
+
+def param(default: Any, help: str, **limits: Any) -> Any:
+    """A node parameter: default, description and the limits of :func:`spec`."""
+    field = spec(default, **limits)
+    return dataclasses.field(default=field.default, metadata={**field.metadata, "help": help})
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantParameters:
+    """Parameters of ``plant_node``."""
+
+    tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
+    mode: str = param(
+        "lockstep",
+        "lockstep: wait for each command (deterministic); realtime: wall-clock rate",
+        choices=("lockstep", "realtime"),
+    )
+    seed: int = param(-1, "buffet noise seed; -1: simulation.seed of the tail", lo=-1)
+    duration_s: float = param(
+        0.0, "simulated seconds before the node stops; 0: run until stopped", lo=0.0, unit="s"
+    )
+    lockstep_timeout_s: float = param(
+        0.5,
+        "lockstep: longest wait for a command before going on with the held one",
+        lo=1e-3,
+        hi=60.0,
+        unit="s",
+    )
+    start_subscribers: int = param(
+        1,
+        "sensor subscribers (controller, recorder) to wait for before the first sample",
+        lo=0,
+        hi=64,
+    )
+    start_delay_s: float = param(
+        0.5,
+        "wait after the subscribers appear, for the other topics to connect",
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+    )
+    start_timeout_s: float = param(
+        30.0,
+        "start anyway after this long without the subscribers",
+        lo=0.0,
+        hi=3600.0,
+        unit="s",
+    )
+    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerParameters:
+    """Parameters of ``controller_node``."""
+
+    tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
+    controller: str = param(
+        "config",
+        "output controller; config: control.controller of the tail",
+        choices=("config", "lqg", "sof", "suboptimal", "off"),
+    )
+    enabled: bool = param(False, "start with control on (else zero voltages until switched)")
+    watchdog_periods: int = param(
+        50,
+        "sample periods without sensor data before the voltages go to zero",
+        lo=1,
+        hi=1_000_000,
+    )
+    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+
+
+@dataclasses.dataclass(frozen=True)
+class RecorderParameters:
+    """Parameters of ``recorder_node``."""
+
+    output: str = param(
+        "tail_buffet.mcap", "MCAP file; with bag_directory: the bag folder to create"
+    )
+    bag_directory: bool = param(
+        False, "write a rosbag2 bag folder (the MCAP file and metadata.yaml)"
+    )
+    topics: tuple[str, ...] = param(
+        ("/tail/sensors", "/tail/voltage_cmd", "/tail/monitor", "/clock", "/diagnostics"),
+        "topics to record (subscribed as soon as they appear in the graph)",
+    )
+    depth: int = param(1000, "reliable subscription queue depth", lo=1, hi=1_000_000)
+    metadata: str = param(
+        "{}", "JSON object of strings stored as the MCAP metadata record 'tail_buffet_ros'"
+    )
+    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+
+
+def describe(cls: type) -> list[tuple[str, Any, str]]:
+    """(name, default, 'description; allowed range') of every parameter of ``cls``."""
+    out = []
+    for f in dataclasses.fields(cls):
+        allowed = describe_range(f.metadata) if _limited(f.metadata) else ""
+        out.append((f.name, f.default, f.metadata["help"] + (f"; {allowed}" if allowed else "")))
+    return out
+
+
+def _limited(meta: dict) -> bool:
+    return any(meta.get(k) is not None for k in ("lo", "hi", "choices"))
+
+
+def declare(node: Any, cls: type) -> Any:
+    """Declare the fields of ``cls`` as parameters of ``node``; the validated values."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    values = {}
+    for name, default, text in describe(cls):
+        declared = list(default) if isinstance(default, tuple) else default
+        # Dynamic typing: a user's 10 for a float parameter reaches the range check, not a
+        # type exception of rclpy.
+        descriptor = ParameterDescriptor(description=text, dynamic_typing=True)
+        node.declare_parameter(name, declared, descriptor)
+        values[name] = node.get_parameter(name).value
+    try:
+        return build(cls, values, node.get_name())
+    except ConfigError as err:
+        raise ParameterError(str(err).replace("config: ", "parameter ", 1)) from err

@@ -1,0 +1,284 @@
+"""``plant_node``: the buffeted tail, sampled, publishing its sensors and taking voltage commands.
+
+Per sample k (t_k = k dt): publish ``/clock`` and the sensor velocities y_k, then advance
+x_{k+1} = Phi x_k + Gamma V_k + L xi_k (``PlantStepper``, the integrator of ``tail-buffet
+simulate``) with V_k the latest valid command clamped to the voltage limit, and publish the
+monitor (z_A,k and V_k). The noise xi_k comes from the seeded generator one sample at a time,
+the same sequence as the offline simulation's block draw.
+
+- ``lockstep``: sample k+1 is published when the command answering sample k has arrived (an
+  unanswered sample is re-sent every 20 ms; after ``lockstep_timeout_s`` the plant goes on with
+  the held command, counted). With the tail's
+  ``simulation.delay_samples`` = 1 the command answering k is applied over the next sample
+  (V_k = command of y_{k-1}), as in ``simulate``; with 0, over the same sample.
+- ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
+  command has one period to arrive). A command not there in time is a ``missed_command`` (the
+  held one applies); a timer tick later than one period is a ``deadline_miss`` (plant time then
+  slips behind the wall clock instead of bursting).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .ros_env import prepare_environment
+
+prepare_environment()  # before any ROS import
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+
+from ..io.config import load_config  # noqa: E402
+from ..simulation.integrate import PlantStepper  # noqa: E402
+from ..simulation.sampled_models import channels, sampled_plant  # noqa: E402
+from . import runtime  # noqa: E402
+from .msg_convert import (  # noqa: E402
+    MessageRejected,
+    clock_message,
+    monitor_message,
+    monitor_names,
+    read_voltages,
+    sample_index,
+    sensors_message,
+)
+from .parameters import DEFAULT_TAIL, PlantParameters, declare  # noqa: E402
+
+RING = 4096  # publish times kept for the round-trip measurement (4 s at 1 kHz)
+RESEND_S = 0.02  # lockstep: re-send an unanswered sample after this long
+
+
+class PlantNode(Node):
+    """The sampled aeroelastic + buffet plant on ROS topics."""
+
+    def __init__(self) -> None:
+        super().__init__("plant_node")
+        self.done = Future()
+        p = self.params = declare(self, PlantParameters)
+        cfg = load_config(None if p.tail_config == DEFAULT_TAIL else p.tail_config)
+        self.get_logger().info("loading the aeroelastic and buffet models (cached)")
+        problem, dplant = sampled_plant(cfg)
+        s = cfg.simulation
+        self.dt, self.rate = dplant.dt, s.rate_hz
+        self.delay = s.delay_samples if p.mode == "lockstep" else 1
+        self.seed = s.seed if p.seed < 0 else p.seed
+        self.rng = np.random.default_rng(self.seed)
+        self.n_noise = dplant.L.shape[1]
+        self.stepper = PlantStepper(dplant, cfg.control.voltage_limit)
+        ch = channels(cfg)
+        self.sensor_names, self.patch_names = ch.sensors, ch.patches
+        self.monitor_channels = monitor_names(ch.monitor, ch.patches)
+        self.n_steps = int(round(p.duration_s * self.rate)) or None
+
+        self.k = 0  # the sample published last
+        self.held = np.zeros(len(ch.patches))  # latest valid command
+        self.held_index = -1  # the sample it answers
+        self.started = False
+        self.waiting_since: float | None = None
+        self.sent = np.full(RING, np.nan)
+        self.round_trip = runtime.Durations()
+        self.counts = dict.fromkeys(
+            (
+                "samples",
+                "commands",
+                "rejected_commands",
+                "stale_commands",
+                "resent_samples",
+                "missed_commands",
+                "lockstep_timeouts",
+                "deadline_misses",
+                "saturated_samples",
+            ),
+            0,
+        )
+        self.last_rejection = ""
+        self._rate_mark = (runtime.monotonic(), 0)
+
+        self.pub_sensors = self.create_publisher(JointState, "/tail/sensors", runtime.DATA_QOS)
+        self.pub_monitor = self.create_publisher(JointState, "/tail/monitor", runtime.DATA_QOS)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", runtime.STATUS_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
+        self.create_subscription(
+            JointState, "/tail/voltage_cmd", self._on_command, runtime.DATA_QOS
+        )
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.created = runtime.monotonic()
+        self.start_timer = self.create_timer(0.02, self._try_start, clock=steady)
+        self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        if p.mode == "lockstep":
+            self.create_timer(RESEND_S / 2, self._check_timeout, clock=steady)
+            self.tick_timer = None
+        else:
+            self.tick_timer = self.create_timer(self.dt, self._tick, clock=steady, autostart=False)
+        self.get_logger().info(
+            f"{p.mode} at {self.rate:g} Hz, {problem.plant.n_states} states, seed {self.seed}, "
+            f"delay {self.delay} sample(s), "
+            + (f"{p.duration_s:g} s" if self.n_steps else "until stopped")
+        )
+
+    # -- start ---------------------------------------------------------------------------------
+    def _try_start(self) -> None:
+        p, now = self.params, runtime.monotonic()
+        ready = self.pub_sensors.get_subscription_count() >= p.start_subscribers
+        if not hasattr(self, "_ready_at"):
+            if not ready and now - self.created < p.start_timeout_s:
+                return
+            if not ready:
+                self.get_logger().warning(
+                    f"starting without {p.start_subscribers} sensor subscribers "
+                    f"(start_timeout_s = {p.start_timeout_s:g} s)"
+                )
+            self._ready_at = now
+        if now - self._ready_at < p.start_delay_s:
+            return
+        self.start_timer.cancel()
+        self.started = True
+        self.t0 = runtime.monotonic()
+        self._rate_mark = (self.t0, 0)
+        self._publish_sample()
+        if self.tick_timer is not None:
+            self.tick_timer.reset()
+
+    # -- one sample ----------------------------------------------------------------------------
+    def _publish_sample(self) -> None:
+        """Publish /clock and y_k; with the one-sample delay, advance to x_{k+1} right away
+        (V_k does not depend on the answer to y_k)."""
+        t = self.k * self.dt
+        self._y, self.z = self.stepper.outputs()
+        self.pub_clock.publish(clock_message(t))
+        self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, t))
+        self.sent[self.k % RING] = self.waiting_since = runtime.monotonic()
+        self._resends = 0
+        self.counts["samples"] += 1
+        if self.delay == 1:
+            self._advance(self.held)
+
+    def _advance(self, command: np.ndarray) -> None:
+        applied, clipped = self.stepper.advance(command, self.rng.standard_normal(self.n_noise))
+        self.counts["saturated_samples"] += int(clipped)
+        self.pub_monitor.publish(
+            monitor_message(self.monitor_channels, self.z, applied, self.k * self.dt)
+        )
+
+    def _next_sample(self) -> None:
+        self.k += 1
+        if self.n_steps is not None and self.k >= self.n_steps:
+            self._finish()
+            return
+        self._publish_sample()
+
+    def _finish(self) -> None:
+        self.waiting_since = None
+        if self.tick_timer is not None:
+            self.tick_timer.cancel()
+        self._publish_diagnostics()
+        self.get_logger().info(f"done: {self.k} samples ({self.k * self.dt:g} s)")
+        self.done.set_result(True)
+
+    # -- commands ------------------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        now = runtime.monotonic()
+        try:
+            command = read_voltages(msg, self.patch_names)
+        except MessageRejected as err:
+            self.counts["rejected_commands"] += 1
+            self.last_rejection = str(err)
+            return
+        index = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt)
+        if not self.started or index <= self.held_index or index > self.k:
+            self.counts["stale_commands"] += 1  # repeated, too late or answering no sample
+            return
+        self.counts["commands"] += 1
+        if self.k - index < RING:
+            self.round_trip.add(now - self.sent[index % RING])
+        if self.params.mode == "realtime":
+            self.held, self.held_index = command, index
+            return
+        if index != self.k or self.waiting_since is None:
+            self.counts["stale_commands"] += 1
+            return
+        self._lockstep_step(command)
+
+    def _lockstep_step(self, command: np.ndarray) -> None:
+        """Sample k answered (or timed out, with the held command): on to k+1."""
+        self.waiting_since = None
+        if self.delay == 0:
+            self._advance(command)
+        self.held, self.held_index = command, self.k
+        self._next_sample()
+
+    def _check_timeout(self) -> None:
+        """Lockstep: re-send the awaited sample (a subscriber that matched late drops what came
+        before); give up on it after ``lockstep_timeout_s`` (counted), except on sample 0, which
+        waits for the first answer up to ``start_timeout_s`` (the start handshake)."""
+        if self.waiting_since is None or self.done.done():
+            return
+        waited = runtime.monotonic() - self.waiting_since
+        p = self.params
+        limit = p.start_timeout_s if self.counts["commands"] == 0 else p.lockstep_timeout_s
+        if waited > limit:
+            self.counts["lockstep_timeouts"] += 1
+            self._lockstep_step(self.held)
+        elif waited > RESEND_S * (1 + self._resends):
+            self._resends += 1
+            self.counts["resent_samples"] += 1
+            self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, self.k * self.dt))
+
+    def _tick(self) -> None:
+        """Realtime: sample k+1 one period after k."""
+        if self.held_index != self.k:
+            self.counts["missed_commands"] += 1
+        lateness = runtime.monotonic() - (self.t0 + (self.k + 1) * self.dt)
+        if lateness > self.dt:  # re-anchor: plant time slips instead of catching up in a burst
+            self.counts["deadline_misses"] += 1
+            self.t0 += lateness
+        self._next_sample()
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        now = runtime.monotonic()
+        t_mark, n_mark = self._rate_mark
+        self._rate_mark = (now, self.counts["samples"])
+        rate = (self.counts["samples"] - n_mark) / max(now - t_mark, 1e-9)
+        c = self.counts
+        problems = [
+            k
+            for k in (
+                "rejected_commands",
+                "lockstep_timeouts",
+                "missed_commands",
+                "deadline_misses",
+            )
+            if c[k]
+        ]
+        values = {
+            "mode": self.params.mode,
+            "started": self.started,
+            "sim_time_s": self.k * self.dt,
+            "rate_hz": rate,
+            "target_rate_hz": self.rate,
+            "seed": self.seed,
+            "delay_samples": self.delay,
+            **c,
+            **self.round_trip.summary("round_trip"),
+            "last_rejection": self.last_rejection,
+        }
+        level = runtime.WARN if problems else runtime.OK
+        message = ("counted: " + ", ".join(problems)) if problems else "ok"
+        self.pub_diag.publish(runtime.status(self, level, message, values))
+
+    def close(self) -> None:
+        """Nothing to finalise (the recorder keeps the record)."""
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``plant_node``."""
+    return runtime.run(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""What every node shares: process start and stop, QoS, diagnostics, latency statistics.
+
+:func:`run` starts rclpy on loopback discovery (``ros_env``), spins one node on the
+``EventsExecutor`` (lowest latency measured here; ``SingleThreadedExecutor`` when it is missing),
+and stops cleanly on Ctrl-C and SIGTERM: rclpy's signal handlers shut the context down, ``spin``
+returns or raises ``ExternalShutdownException``, and the node's ``close()`` runs (the recorder
+finalises its file there). A parameter or config error ends the process with exit code 2 and a
+message naming the parameter and its allowed range.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from array import array
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .ros_env import prepare_environment
+
+prepare_environment()  # before any ROS import
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+
+from ..exceptions import ConfigError, DataFileError  # noqa: E402
+
+#: Sensor samples, commands and the monitor: reliable (lockstep must not lose one), deep enough
+#: for bursts of a few hundred ms at 1 kHz.
+DATA_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=500,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: /clock and /diagnostics: only the latest matters.
+STATUS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+EVENTS, SINGLE = "events", "single_threaded"
+EXECUTOR = SINGLE
+
+
+def make_executor(kind: str):
+    """rclpy.experimental's EventsExecutor or the SingleThreadedExecutor."""
+    if kind == EVENTS:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor()
+
+
+def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Run the node built by ``factory`` until its ``done`` future completes (a node that
+    ends by itself), Ctrl-C or SIGTERM; the process exit code."""
+    # Our own SIGINT/SIGTERM handlers only set a flag, checked between spin_once calls: rclpy's
+    # raise KeyboardInterrupt inside whatever callback runs (measured: inside the recorder's
+    # chunk compression) and its context shutdown left EventsExecutor.spin() spinning a core.
+    rclpy.init(
+        args=list(sys.argv if args is None else args),
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
+    node = None
+    try:
+        node = factory()
+        executor = make_executor(EXECUTOR)
+        executor.add_node(node)
+        while not stop and rclpy.ok() and not node.done.done():
+            executor.spin_once(timeout_sec=0.05)
+    except (ConfigError, DataFileError) as err:
+        print(f"{_name(node, args)}: error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _name(node: Node | None, args: Sequence[str] | None) -> str:
+    if node is not None:
+        return node.get_name()
+    return (sys.argv if args is None else list(args) or ["node"])[0].rsplit("/", 1)[-1]
+
+
+def status(node: Node, level: int, message: str, values: dict[str, object]) -> DiagnosticArray:
+    """One DiagnosticArray with this node's status and key-values (strings)."""
+    st = DiagnosticStatus(
+        level=level, name=node.get_name(), message=message, hardware_id="tail_buffet"
+    )
+    st.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
+    out = DiagnosticArray(status=[st])
+    out.header.stamp = node.get_clock().now().to_msg()
+    return out
+
+
+def _text(value: object) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+class Durations:
+    """Measured durations (s) of a whole run, compactly (8 bytes each), with percentiles."""
+
+    def __init__(self) -> None:
+        self._values = array("d")
+
+    def add(self, seconds: float) -> None:
+        self._values.append(seconds)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def summary(self, prefix: str) -> dict[str, float]:
+        """p50, p99 and max with keys ``prefix_p50_s`` ...; NaN before the first value."""
+        v = np.frombuffer(self._values, dtype=float) if self._values else np.array([np.nan])
+        p50, p99 = np.percentile(v, [50, 99])
+        return {
+            f"{prefix}_p50_s": float(p50),
+            f"{prefix}_p99_s": float(p99),
+            f"{prefix}_max_s": float(np.max(v)),
+        }
+
+
+def monotonic() -> float:
+    """Seconds of the monotonic clock (what latencies and watchdogs use)."""
+    return time.monotonic()

@@ -1,0 +1,61 @@
+"""The sampled plant and controller of a tail config, as the ROS nodes run them.
+
+The same models and discretisation as ``tail-buffet simulate`` (cached models, ZOH, Van Loan), so
+a lockstep ROS run reproduces the offline simulation. Only output-feedback controllers can run
+over the sensor topic: a full-state design (``lqr``) is refused with the alternatives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..control_design.pipeline import ControlProblem, control_problem, tuned_controller
+from ..control_design.synthesis import design
+from ..control_design.tuning import Tuned
+from ..exceptions import ConfigError
+from ..io.config import TailConfig
+from .integrate import DiscreteController, DiscretePlant, discretize_controller, discretize_plant
+
+#: Controllers that use the sensors only (what a ROS controller node can run).
+OUTPUT_CONTROLLERS = ("lqg", "sof", "suboptimal", "off")
+
+
+@dataclass(frozen=True)
+class Channels:
+    """Names of the sensor, patch and monitor channels of the messages."""
+
+    sensors: tuple[str, ...]
+    patches: tuple[str, ...]
+    monitor: str
+
+
+def channels(cfg: TailConfig) -> Channels:
+    """The channel names of a tail config."""
+    return Channels(
+        sensors=tuple(s.name for s in cfg.sensors),
+        patches=tuple(p.name for p in cfg.patches),
+        monitor=cfg.monitor.name,
+    )
+
+
+def sampled_plant(cfg: TailConfig, use_cache: bool = True) -> tuple[ControlProblem, DiscretePlant]:
+    """The plant (Eqs. 54-58) and its sampled form at ``simulation.rate_hz``, measuring the
+    sensors."""
+    problem = control_problem(cfg, use_cache=use_cache)
+    sensors_only = design(problem.plant, "off", 1.0)
+    return problem, discretize_plant(problem.plant, sensors_only, 1.0 / cfg.simulation.rate_hz)
+
+
+def sampled_controller(
+    cfg: TailConfig, name: str | None = None, use_cache: bool = True
+) -> tuple[Tuned, DiscreteController]:
+    """The tuned output controller ``name`` (default: ``control.controller``), sampled."""
+    name = name or cfg.control.controller
+    if name not in OUTPUT_CONTROLLERS:
+        raise ConfigError(
+            f"config: controller {name!r} needs the full state, which the sensor topic does not "
+            f"carry; allowed: one of {', '.join(OUTPUT_CONTROLLERS)}"
+        )
+    problem = control_problem(cfg, use_cache=use_cache)
+    tuned = tuned_controller(cfg, problem, name, use_cache)
+    return tuned, discretize_controller(tuned.controller, 1.0 / cfg.simulation.rate_hz)

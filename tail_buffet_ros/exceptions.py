@@ -11,3 +11,7 @@ class DimensionError(ValueError):
 
 class DataFileError(ValueError):
     """An input data file (e.g. a measured cross-PSD) is unreadable or violates its format."""
+
+
+class SilError(RuntimeError):
+    """A node of a software-in-the-loop run failed or the run overran its time limit."""

@@ -14,9 +14,17 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from ..exceptions import ConfigError, DataFileError, DimensionError
+from ..exceptions import ConfigError, DataFileError, DimensionError, SilError
 from ..io.config import load_config
-from . import aero_cmd, analyze_cmd, buffet_cmd, control_cmd, model_cmd, placement_cmd
+from . import (
+    aero_cmd,
+    analyze_cmd,
+    buffet_cmd,
+    control_cmd,
+    model_cmd,
+    placement_cmd,
+    sil_cmd,
+)
 
 Runner = Callable[[argparse.Namespace], dict[str, Any]]
 #: name -> (help, runner, function adding the command's own options or None)
@@ -50,6 +58,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "greedy velocity-sensor placement for the best static output feedback",
         placement_cmd.run_placement,
         placement_cmd.add_arguments,
+    ),
+    "sil": (
+        "ROS 2 software-in-the-loop run: plant, controller and recorder nodes, then analysis",
+        sil_cmd.run_sil_command,
+        sil_cmd.add_arguments,
     ),
     "analyze": (
         "statistics and plots of a recorded SIL run (MCAP): rms reduction, latency, losses",
@@ -97,9 +110,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.tail = load_config(args.config)
         summary = COMMANDS[args.command][1](args)
-    except (ConfigError, DataFileError, DimensionError, ValueError) as err:
+    except (ConfigError, DataFileError, DimensionError, SilError, ValueError) as err:
         print(f"tail-buffet: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("tail-buffet: interrupted", file=sys.stderr)
+        return 130
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")

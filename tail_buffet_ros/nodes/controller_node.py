@@ -79,7 +79,11 @@ class ControllerNode(Node):
         self.create_subscription(JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS)
         self.create_service(SetBool, "/tail/control_enable", self._on_enable)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self.dt, self._watchdog, clock=steady)
+        # The watchdog looks 5 times per timeout; zeros go out at the sample rate while tripped.
+        self.create_timer(max(self.dt, self.watchdog_s / 5), self._watchdog, clock=steady)
+        self.zero_timer = self.create_timer(
+            self.dt, self._publish_zeros, clock=steady, autostart=False
+        )
         self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f"{self.name} ({dctrl.Ad.shape[0]} states, rho {self.rho:.3g}), control "
@@ -107,6 +111,7 @@ class ControllerNode(Node):
         self.last_sample = start
         if self.tripped:
             self.tripped = False
+            self.zero_timer.cancel()
             self.stepper = ControllerStepper(self.dctrl)
             self.get_logger().info("sensor samples are back: watchdog cleared")
         command = self.stepper.command(y) if self.enabled else self.zeros
@@ -129,6 +134,9 @@ class ControllerNode(Node):
                 f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
             )
             self._publish_diagnostics()
+            self.zero_timer.reset()
+
+    def _publish_zeros(self) -> None:
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
         self.pub_cmd.publish(voltages_message(self.patch_names, self.zeros, sec, nanosec))
         self.counts["zero_commands"] += 1

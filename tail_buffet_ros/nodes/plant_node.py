@@ -20,6 +20,7 @@ the same sequence as the offline simulation's block draw.
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 
@@ -79,7 +80,7 @@ class PlantNode(Node):
         self.held_index = -1  # the sample it answers
         self.started = False
         self.waiting_since: float | None = None
-        self.sent = np.full(RING, np.nan)
+        self.sent = np.zeros(RING, dtype=np.int64)  # publish times (ns since the epoch)
         self.round_trip = runtime.Durations()
         self.counts = dict.fromkeys(
             (
@@ -102,18 +103,19 @@ class PlantNode(Node):
         self.pub_monitor = self.create_publisher(JointState, "/tail/monitor", runtime.DATA_QOS)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", runtime.STATUS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
-        self.create_subscription(
+        self.sub_command = self.create_subscription(
             JointState, "/tail/voltage_cmd", self._on_command, runtime.DATA_QOS
         )
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.created = runtime.monotonic()
-        self.start_timer = self.create_timer(0.02, self._try_start, clock=steady)
-        self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
-        if p.mode == "lockstep":
+        # Lockstep is event driven (executor); realtime polls: no executor wake-ups, the
+        # commands are taken at each tick (an executor cost 0.1-0.2 ms per wake-up here).
+        self.polled = p.mode == "realtime"
+        self._diagnostics_due = 0.0
+        if not self.polled:
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.start_timer = self.create_timer(0.02, self._try_start, clock=steady)
+            self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
             self.create_timer(RESEND_S / 2, self._check_timeout, clock=steady)
-            self.tick_timer = None
-        else:
-            self.tick_timer = self.create_timer(self.dt, self._tick, clock=steady, autostart=False)
         self.get_logger().info(
             f"{p.mode} at {self.rate:g} Hz, {problem.plant.n_states} states, seed {self.seed}, "
             f"delay {self.delay} sample(s), "
@@ -135,13 +137,12 @@ class PlantNode(Node):
             self._ready_at = now
         if now - self._ready_at < p.start_delay_s:
             return
-        self.start_timer.cancel()
+        if not self.polled:
+            self.start_timer.cancel()
         self.started = True
         self.t0 = runtime.monotonic()
         self._rate_mark = (self.t0, 0)
         self._publish_sample()
-        if self.tick_timer is not None:
-            self.tick_timer.reset()
 
     # -- one sample ----------------------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -151,7 +152,8 @@ class PlantNode(Node):
         self._y, self.z = self.stepper.outputs()
         self.pub_clock.publish(clock_message(t))
         self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, t))
-        self.sent[self.k % RING] = self.waiting_since = runtime.monotonic()
+        self.sent[self.k % RING] = time.time_ns()  # the clock of DDS reception stamps
+        self.waiting_since = runtime.monotonic()
         self._resends = 0
         self.counts["samples"] += 1
         if self.delay == 1:
@@ -173,15 +175,13 @@ class PlantNode(Node):
 
     def _finish(self) -> None:
         self.waiting_since = None
-        if self.tick_timer is not None:
-            self.tick_timer.cancel()
         self._publish_diagnostics()
         self.get_logger().info(f"done: {self.k} samples ({self.k * self.dt:g} s)")
         self.done.set_result(True)
 
     # -- commands ------------------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
-        now = runtime.monotonic()
+    def _on_command(self, msg: JointState, info: dict) -> None:
+        received_ns = info.get("received_timestamp") or time.time_ns()
         try:
             command = read_voltages(msg, self.patch_names)
         except MessageRejected as err:
@@ -194,7 +194,7 @@ class PlantNode(Node):
             return
         self.counts["commands"] += 1
         if self.k - index < RING:
-            self.round_trip.add(now - self.sent[index % RING])
+            self.round_trip.add(1e-9 * (received_ns - self.sent[index % RING]))
         if self.params.mode == "realtime":
             self.held, self.held_index = command, index
             return
@@ -228,8 +228,22 @@ class PlantNode(Node):
             self.counts["resent_samples"] += 1
             self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, self.k * self.dt))
 
+    def poll(self) -> float:
+        """Realtime: start, tick and diagnostics when due; seconds until the next tick."""
+        now = runtime.monotonic()
+        if now >= self._diagnostics_due:
+            self._diagnostics_due = now + self.params.diagnostics_period_s
+            self._publish_diagnostics()
+        if not self.started:
+            self._try_start()
+            return 0.02
+        if now >= self.t0 + (self.k + 1) * self.dt:
+            self._tick()
+        return self.t0 + (self.k + 1) * self.dt - runtime.monotonic()
+
     def _tick(self) -> None:
         """Realtime: sample k+1 one period after k."""
+        runtime.drain(self.sub_command)  # a command that came with the tick counts
         if self.held_index != self.k:
             self.counts["missed_commands"] += 1
         lateness = runtime.monotonic() - (self.t0 + (self.k + 1) * self.dt)

@@ -3,9 +3,9 @@
 Subscriptions are raw (the CDR bytes as they came off the wire: re-serialising a JointState
 appended junk bytes here) and reliable (a best-effort recorder lost messages at 1 kHz). Each
 configured topic is subscribed when it appears in the ROS graph, with the type found there, so
-remapped topics and late publishers are recorded too. Log time is the receive time (ns since the
-epoch); publish time is the sender's source timestamp. The file is finalised (summary written)
-on Ctrl-C and SIGTERM: ``close()`` runs on every way out of
+remapped topics and late publishers are recorded too. Log time is the DDS reception time (ns since
+the epoch); publish time is the sender's source timestamp. The file is finalised (summary
+written) on Ctrl-C and SIGTERM: ``close()`` runs on every way out of
 :func:`~tail_buffet_ros.nodes.runtime.run`. With ``bag_directory`` the output is a rosbag2 bag
 folder: ``<folder>/<folder name>_0.mcap`` and ``metadata.yaml``.
 """
@@ -24,7 +24,6 @@ from .ros_env import prepare_environment
 
 prepare_environment()  # before any ROS import
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from rclpy.task import Future  # noqa: E402
@@ -35,6 +34,9 @@ from . import runtime  # noqa: E402
 from .parameters import ParameterError, RecorderParameters, declare  # noqa: E402
 
 DISCOVERY_PERIOD_S = 0.1
+#: The recorder does not spin an executor (one wake-up per message would cost a core at 4,000
+#: messages/s on this machine): every 5 ms it takes what the reliable queues hold.
+POLL_PERIOD_S = 0.005
 
 
 def message_class(type_name: str) -> type:
@@ -112,9 +114,7 @@ class RecorderNode(Node):
         self.types: dict[str, tuple[str, str]] = {}  # topic -> (type, offered QoS)
         self.subscriptions_by_topic: dict[str, object] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(DISCOVERY_PERIOD_S, self._discover, clock=steady)
-        self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        self._due = {"discover": 0.0, "diagnostics": 0.0}
         self._discover()
         self.get_logger().info(f"recording {', '.join(p.topics)} to {path}")
 
@@ -138,10 +138,27 @@ class RecorderNode(Node):
             )
             self.get_logger().info(f"subscribed to {topic} ({type_name})")
 
+    polled = True
+
+    def poll(self) -> float:
+        """Take every queued message of every topic; discovery and diagnostics when due; the
+        seconds until the next poll."""
+        for sub in self.subscriptions_by_topic.values():
+            runtime.drain(sub)
+        now = runtime.monotonic()
+        if now >= self._due["discover"]:
+            self._due["discover"] = now + DISCOVERY_PERIOD_S
+            self._discover()
+        if now >= self._due["diagnostics"]:
+            self._due["diagnostics"] = now + self.params.diagnostics_period_s
+            self._publish_diagnostics()
+        return POLL_PERIOD_S
+
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self.log.closed:
             return
-        received = time.time_ns()
+        # Log time: when DDS received it (taken in batches, so not the time of the take).
+        received = info.get("received_timestamp") or time.time_ns()
         self.log.write(topic, data, received, info.get("source_timestamp") or received)
 
     def _publish_diagnostics(self) -> None:

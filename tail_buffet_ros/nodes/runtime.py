@@ -24,6 +24,7 @@ prepare_environment()  # before any ROS import
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
@@ -65,24 +66,31 @@ def make_executor(kind: str):
 
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Run the node built by ``factory`` until its ``done`` future completes (a node that
-    ends by itself), Ctrl-C or SIGTERM; the process exit code."""
+    ends by itself), Ctrl-C or SIGTERM; the process exit code. A node with ``polled`` set
+    spins no executor: its ``poll()`` takes its own messages and returns the seconds to sleep."""
     # Our own SIGINT/SIGTERM handlers only set a flag, checked between spin_once calls: rclpy's
     # raise KeyboardInterrupt inside whatever callback runs (measured: inside the recorder's
     # chunk compression) and its context shutdown left EventsExecutor.spin() spinning a core.
-    rclpy.init(
-        args=list(sys.argv if args is None else args),
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    argv = list(sys.argv if args is None else args)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:  # malformed --ros-args
+        print(f"{_name(None, argv)}: error: {err}", file=sys.stderr)
+        return 2
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
     node = None
     try:
         node = factory()
-        executor = make_executor(EXECUTOR)
-        executor.add_node(node)
-        while not stop and rclpy.ok() and not node.done.done():
-            executor.spin_once(timeout_sec=0.05)
+        if getattr(node, "polled", False):
+            while not stop and rclpy.ok() and not node.done.done():
+                time.sleep(max(node.poll(), 0.0))
+        else:
+            executor = make_executor(EXECUTOR)
+            executor.add_node(node)
+            while not stop and rclpy.ok() and not node.done.done():
+                executor.spin_once(timeout_sec=0.05)
     except (ConfigError, DataFileError) as err:
         print(f"{_name(node, args)}: error: {err}", file=sys.stderr)
         return 2
@@ -92,6 +100,28 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def drain(subscription, limit: int = 10_000) -> int:
+    """Run ``subscription``'s callback on every message waiting for it; how many.
+
+    One executor wake-up costs 0.1-0.2 ms with the SingleThreadedExecutor; taking what is queued
+    directly (as the executor itself does, ``handle.take_message``) lets the plant apply a
+    command that arrived together with its timer tick, and the recorder keep up with thousands of
+    messages per second.
+    """
+    n = 0
+    with subscription.handle:
+        while n < limit:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                break
+            if subscription._callback_type is subscription.CallbackType.MessageOnly:
+                subscription.callback(taken[0])
+            else:
+                subscription.callback(*taken)
+            n += 1
+    return n
 
 
 def _name(node: Node | None, args: Sequence[str] | None) -> str:

@@ -47,15 +47,19 @@ def sampled_plant(cfg: TailConfig, use_cache: bool = True) -> tuple[ControlProbl
 
 
 def sampled_controller(
-    cfg: TailConfig, name: str | None = None, use_cache: bool = True
+    cfg: TailConfig,
+    name: str | None = None,
+    use_cache: bool = True,
+    problem: ControlProblem | None = None,
 ) -> tuple[Tuned, DiscreteController]:
-    """The tuned output controller ``name`` (default: ``control.controller``), sampled."""
+    """The tuned output controller ``name`` (default: ``control.controller``), sampled
+    (``problem``: the models of ``cfg`` when already built)."""
     name = name or cfg.control.controller
     if name not in OUTPUT_CONTROLLERS:
         raise ConfigError(
             f"config: controller {name!r} needs the full state, which the sensor topic does not "
             f"carry; allowed: one of {', '.join(OUTPUT_CONTROLLERS)}"
         )
-    problem = control_problem(cfg, use_cache=use_cache)
+    problem = problem or control_problem(cfg, use_cache=use_cache)
     tuned = tuned_controller(cfg, problem, name, use_cache)
     return tuned, discretize_controller(tuned.controller, 1.0 / cfg.simulation.rate_hz)

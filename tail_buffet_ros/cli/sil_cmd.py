@@ -1,0 +1,107 @@
+"""``tail-buffet sil``: the ROS 2 software-in-the-loop run, recorded and analysed.
+
+The models are built (or read from the cache) here first, so the nodes start in about a second;
+then plant, controller and recorder run as subprocesses on one ROS domain (``ROS_DOMAIN_ID`` if
+set, else a random one, so two runs on a machine never meet), DDS discovery on loopback. The
+record ``OUT/sil.mcap`` is analysed as ``tail-buffet analyze`` does, with its plots in ``OUT``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import random
+import signal
+from typing import Any
+
+from ..analysis.replay import analyze, read_recording
+from ..io.config import default_config_path
+from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, sampled_plant
+from .analyze_cmd import replay_plots
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``sil``."""
+    parser.add_argument(
+        "--mode",
+        choices=("lockstep", "realtime"),
+        default="realtime",
+        help="realtime: wall-clock rate; lockstep: the plant waits for every command",
+    )
+    parser.add_argument(
+        "--open-loop-s", type=float, default=6.0, metavar="S", help="plant seconds, control off"
+    )
+    parser.add_argument(
+        "--closed-loop-s", type=float, default=14.0, metavar="S", help="plant seconds, control on"
+    )
+    parser.add_argument(
+        "--controller",
+        choices=OUTPUT_CONTROLLERS,
+        default=None,
+        help="output controller (default: control.controller of the config)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=None, help="noise seed (default: simulation.seed)"
+    )
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.out is None:
+        raise ValueError("sil needs --out DIR (the recording, logs and plots go there)")
+    if not (args.open_loop_s >= 0 and args.closed_loop_s >= 0):
+        raise ValueError("--open-loop-s and --closed-loop-s must be >= 0")
+    if args.open_loop_s + args.closed_loop_s <= 0:
+        raise ValueError("--open-loop-s + --closed-loop-s must be > 0")
+
+
+def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
+    """Warm the cache, run the nodes, analyse the recording."""
+    _check(args)
+    cfg = args.tail
+    controller = args.controller or cfg.control.controller
+    log.info("sil: models for the nodes (cached after the first run)")
+    problem, _ = sampled_plant(cfg, use_cache=not args.no_cache)
+    tuned, _ = sampled_controller(cfg, controller, not args.no_cache, problem)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+    from ..nodes.supervisor import SilPlan, run_sil  # ROS starts here, not at import
+
+    seed = args.seed if args.seed is not None else cfg.simulation.seed
+    plan = SilPlan(
+        tail_config=(args.config or default_config_path()).resolve(),
+        out=args.out,
+        mode=args.mode,
+        open_loop_s=args.open_loop_s,
+        closed_loop_s=args.closed_loop_s,
+        controller=controller,
+        seed=seed,
+        metadata={
+            "rate_hz": str(cfg.simulation.rate_hz),
+            "settle_s": str(cfg.simulation.settle_s),
+            "controller": controller,
+            "open_loop_s": str(args.open_loop_s),
+            "closed_loop_s": str(args.closed_loop_s),
+            "config": str(args.config or default_config_path()),
+        },
+    )
+    duration = plan.duration_s
+    wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * duration
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
+    try:
+        run = run_sil(plan, wall_limit)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    result = analyze(read_recording(plan.mcap), cfg.simulation.settle_s)
+    summary: dict[str, Any] = {
+        "mode": args.mode,
+        "controller": controller,
+        "design_reduction_pct": 100 * tuned.reduction,
+        **run,
+        **result.summary,
+    }
+    summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

@@ -1,0 +1,196 @@
+"""The launch-free orchestration of a SIL run: the three nodes as subprocesses, one supervisor.
+
+Start order: recorder, controller, plant (the plant waits for two sensor subscribers, then
+hands sample 0 over by re-sending it until it is answered). The supervisor is a small rclpy
+node in this process: it follows ``/clock``, switches control on through the controller's
+``SetBool`` service at the open-loop time, and waits for the plant to finish its duration. Then
+the recorder is stopped first (SIGINT: it finalises the MCAP), then the controller. A node that
+dies early stops the run with its exit code and the end of its log.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .ros_env import prepare_environment
+
+prepare_environment()  # before any ROS import
+import rclpy  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from ..exceptions import SilError  # noqa: E402
+from . import runtime  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+NODES = ("recorder_node", "controller_node", "plant_node")
+STOP_WAIT_S = 20.0
+
+
+@dataclass
+class SilPlan:
+    """What one run does."""
+
+    tail_config: Path
+    out: Path
+    mode: str
+    open_loop_s: float
+    closed_loop_s: float
+    controller: str
+    seed: int
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        return self.open_loop_s + self.closed_loop_s
+
+    @property
+    def mcap(self) -> Path:
+        return self.out / "sil.mcap"
+
+
+def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
+    """``--ros-args`` of each node."""
+    common = ["-p", f"tail_config:={plan.tail_config}"]
+    # Single-quoted: a bare JSON object would parse as a YAML mapping, not a string.
+    meta = json.dumps({**plan.metadata, "mode": plan.mode, "seed": str(plan.seed)})
+    return {
+        "recorder_node": ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"],
+        "controller_node": common
+        + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"],
+        "plant_node": common
+        + [
+            "-p",
+            f"mode:={plan.mode}",
+            "-p",
+            f"seed:={plan.seed}",
+            "-p",
+            f"duration_s:={plan.duration_s}",
+            "-p",
+            "start_subscribers:=2",
+        ],
+    }
+
+
+class _Supervisor(Node):
+    def __init__(self) -> None:
+        super().__init__("sil_supervisor")
+        self.sim_time = -1.0
+        # Depth 1, best effort, taken by polling: only the latest time matters, and 1 kHz of
+        # executor wake-ups would take CPU time from the nodes (two cores).
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.clock_sub = self.create_subscription(ClockMsg, "/clock", self._on_clock, latest)
+        self.enable = self.create_client(SetBool, "/tail/control_enable")
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+
+
+def _start(name: str, args: list[str], logs: Path, env: dict) -> subprocess.Popen:
+    logfile = open(logs / f"{name}.log", "w")
+    cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
+    return subprocess.Popen(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
+
+
+def _tail(logs: Path, name: str, lines: int = 15) -> str:
+    text = (logs / f"{name}.log").read_text(errors="replace").splitlines()
+    return "\n".join(text[-lines:])
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(STOP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
+    """Run the three nodes for the plan; the run's facts (the analysis comes after)."""
+    plan.out.mkdir(parents=True, exist_ok=True)
+    logs = plan.out / "logs"
+    logs.mkdir(exist_ok=True)
+    if plan.mcap.exists():
+        plan.mcap.unlink()
+    env = dict(os.environ)
+    procs: dict[str, subprocess.Popen] = {}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    sup = _Supervisor()
+    executor = runtime.make_executor(runtime.EXECUTOR)  # for the service call only
+    executor.add_node(sup)
+    start = time.monotonic()
+    switched_at = None
+    try:
+        for name, args in node_arguments(plan).items():
+            procs[name] = _start(name, args, logs, env)
+        log.info(
+            "sil: %s run, %g s open + %g s closed loop, ROS_DOMAIN_ID %s; logs in %s",
+            plan.mode,
+            plan.open_loop_s,
+            plan.closed_loop_s,
+            env.get("ROS_DOMAIN_ID", "0"),
+            logs,
+        )
+        next_report = 0.0
+        while procs["plant_node"].poll() is None:
+            time.sleep(0.05)
+            runtime.drain(sup.clock_sub)
+            for name in ("recorder_node", "controller_node"):
+                if procs[name].poll() is not None:
+                    raise SilError(
+                        f"{name} exited with code {procs[name].returncode}:\n{_tail(logs, name)}"
+                    )
+            if time.monotonic() - start > wall_limit_s:
+                raise SilError(f"the run took longer than {wall_limit_s:g} s of wall time")
+            if switched_at is None and plan.open_loop_s > 0 and sup.sim_time >= plan.open_loop_s:
+                switched_at = _switch_on(sup, executor)
+            if sup.sim_time >= next_report:
+                log.info("sil: plant time %.1f / %g s", max(sup.sim_time, 0), plan.duration_s)
+                next_report += max(plan.duration_s / 10, 1.0)
+        code = procs["plant_node"].returncode
+        if code != 0:
+            raise SilError(f"plant_node exited with code {code}:\n{_tail(logs, 'plant_node')}")
+    finally:
+        codes = {name: _stop(procs[name]) for name in NODES if name in procs}
+        sup.destroy_node()
+        rclpy.try_shutdown()
+    if codes.get("recorder_node") != 0:
+        raise SilError(
+            f"recorder_node ended with code {codes['recorder_node']}:\n"
+            + _tail(logs, "recorder_node")
+        )
+    return {
+        "mcap": str(plan.mcap),
+        "logs": str(logs),
+        "wall_time_s": time.monotonic() - start,
+        "switch_requested_at_s": switched_at,
+        "exit_codes": codes,
+    }
+
+
+def _switch_on(sup: _Supervisor, executor) -> float:
+    """Call SetBool(true); the plant time at the request."""
+    at = sup.sim_time
+    if not sup.enable.wait_for_service(timeout_sec=5.0):
+        raise SilError("controller_node offers no /tail/control_enable service")
+    future = sup.enable.call_async(SetBool.Request(data=True))
+    executor.spin_until_future_complete(future, timeout_sec=5.0)
+    if not future.done() or not future.result().success:
+        raise SilError("controller_node did not switch control on")
+    log.info("sil: %s at plant time %.3f s", future.result().message, at)
+    return at

@@ -50,7 +50,8 @@ class PlantParameters:
     )
     start_subscribers: int = param(
         1,
-        "sensor subscribers (controller, recorder) to wait for before the first sample",
+        "subscribers to wait for before the first sample: of the sensors (controller, "
+        "recorder), of the commands (this node, recorder), of the monitor (one fewer)",
         lo=0,
         hi=64,
     )

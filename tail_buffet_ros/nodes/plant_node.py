@@ -125,7 +125,13 @@ class PlantNode(Node):
     # -- start ---------------------------------------------------------------------------------
     def _try_start(self) -> None:
         p, now = self.params, runtime.monotonic()
-        ready = self.pub_sensors.get_subscription_count() >= p.start_subscribers
+        # The recorder must also hear the controller: count the command topic's subscribers
+        # (this node and the recorder) as well as the sensors' (controller and recorder).
+        ready = (
+            self.pub_sensors.get_subscription_count() >= p.start_subscribers
+            and self.count_subscribers("/tail/voltage_cmd") >= p.start_subscribers
+            and self.pub_monitor.get_subscription_count() >= p.start_subscribers - 1
+        )
         if not hasattr(self, "_ready_at"):
             if not ready and now - self.created < p.start_timeout_s:
                 return

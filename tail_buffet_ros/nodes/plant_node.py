@@ -225,7 +225,7 @@ class PlantNode(Node):
             return
         waited = runtime.monotonic() - self.waiting_since
         p = self.params
-        limit = p.start_timeout_s if self.counts["commands"] == 0 else p.lockstep_timeout_s
+        limit = p.start_timeout_s if self.k == 0 else p.lockstep_timeout_s
         if waited > limit:
             self.counts["lockstep_timeouts"] += 1
             self._lockstep_step(self.held)

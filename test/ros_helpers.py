@@ -1,0 +1,56 @@
+"""Helpers of the ROS tests: private domains on loopback, node processes, a probe process.
+
+Every process started here gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and its test's own
+random ``ROS_DOMAIN_ID``, so tests never see each other (or anything else on the network).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+PROBE = Path(__file__).with_name("ros_probe.py")
+
+
+def ros_env() -> dict[str, str]:
+    """The environment of one test's processes: a random domain, discovery on loopback."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 200))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def start_node(name: str, params: dict[str, object], env: dict, log: Path) -> subprocess.Popen:
+    """``python -m tail_buffet_ros.nodes.<name> --ros-args -p k:=v ...``, output to ``log``."""
+    args = [a for k, v in params.items() for a in ("-p", f"{k}:={_value(v)}")]
+    cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
+    return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
+
+
+def _value(v: object) -> str:
+    return str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+    """Signal a node and wait for it; its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    return proc.wait(timeout)
+
+
+def probe(env: dict, *args: str, timeout: float = 60.0) -> dict:
+    """Run ``ros_probe.py`` with ``args``; its JSON output."""
+    out = subprocess.run(
+        [sys.executable, str(PROBE), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=True,
+    )
+    return json.loads(out.stdout)

@@ -1,0 +1,88 @@
+"""A test probe on the suite's domain: inject messages, then report the nodes' diagnostics.
+
+    python ros_probe.py TOPIC [KIND ...] --wait-for NODE [NODE ...] [--listen S]
+
+Publishes one JointState per KIND on TOPIC (``short``, ``nan``, ``inf``, ``huge``, ``names``:
+malformed; ``sensors``: a valid sensor sample) once a subscriber is there, listens to
+/diagnostics for S seconds, and prints the last status of every node as JSON
+({node: {"level": int, "message": str, "values": {key: value}}}).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+from tail_buffet_ros.nodes import runtime  # sets up the environment before rclpy
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+SENSORS = ["s1", "s2", "s3", "s4"]
+PATCHES = [f"P{i}" for i in range(1, 10)]
+
+
+def message(topic: str, kind: str) -> JointState:
+    names = SENSORS if topic.endswith("sensors") else PATCHES
+    field = "velocity" if topic.endswith("sensors") else "effort"
+    values = {
+        "short": [0.0] * (len(names) - 1),
+        "nan": [math.nan] + [0.0] * (len(names) - 1),
+        "inf": [math.inf] + [0.0] * (len(names) - 1),
+        "huge": [1e9] + [0.0] * (len(names) - 1),
+        "names": [0.0] * len(names),
+        "sensors": [0.0] * len(names),
+    }[kind]
+    msg = JointState(name=list(reversed(names)) if kind == "names" else names)
+    setattr(msg, field, values)
+    return msg
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("topic")
+    parser.add_argument("kinds", nargs="*")
+    parser.add_argument(
+        "--wait-for", nargs="*", default=[], help="nodes whose diagnostics must come first"
+    )
+    parser.add_argument("--listen", type=float, default=2.5)
+    args = parser.parse_args()
+    rclpy.init()
+    node = rclpy.create_node("test_probe")
+    last: dict[str, dict] = {}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            last[st.name] = {
+                "level": int.from_bytes(st.level, "little")
+                if isinstance(st.level, bytes)
+                else int(st.level),
+                "message": st.message,
+                "values": values,
+            }
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, runtime.STATUS_QOS)
+    pub = node.create_publisher(JointState, args.topic, runtime.DATA_QOS)
+    executor = runtime.make_executor(runtime.EXECUTOR)
+    executor.add_node(node)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (
+        pub.get_subscription_count() == 0 or not set(args.wait_for) <= set(last)
+    ):
+        executor.spin_once(timeout_sec=0.05)
+    for kind in args.kinds:
+        pub.publish(message(args.topic, kind))
+        executor.spin_once(timeout_sec=0.02)
+    end = time.monotonic() + args.listen
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    print(json.dumps(last))
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

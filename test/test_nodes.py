@@ -1,0 +1,230 @@
+"""The ROS 2 node suite on private loopback domains: lockstep equality with the offline
+simulation, a realtime run at 1 kHz, watchdog, malformed input, recorder finalisation, parameter
+errors. Each test starts real node processes (``python -m tail_buffet_ros.nodes.<node>``) on the
+default tail (its models are cached for the session after the first build)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from ros_helpers import probe, ros_env, start_node, stop
+
+from tail_buffet_ros.analysis.replay import read_recording
+from tail_buffet_ros.io.config import load_config
+from tail_buffet_ros.simulation.fast import WindowedLoop
+from tail_buffet_ros.simulation.integrate import discrete_loop, simulate, white_noise
+from tail_buffet_ros.simulation.sampled_models import sampled_controller, sampled_plant
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module", autouse=True)
+def models():
+    """Models, sampled plant and controller of the default tail, built here once so that every
+    node process finds them in the session's cache (else each would build them: a minute)."""
+    cfg = load_config(None)
+    problem, dplant = sampled_plant(cfg)
+    tuned, dctrl = sampled_controller(cfg, problem=problem)
+    return cfg, dplant, dctrl
+
+
+def _sil(tmp_path, env, *args: str) -> dict:
+    cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
+    out = subprocess.run(
+        [*cmd, "--json", "-q", *args], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout)
+
+
+def test_lockstep_run_equals_the_offline_simulation(tmp_path, models):
+    cfg, dplant, dctrl = models
+    summary = _sil(
+        tmp_path, ros_env(), "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "2"
+    )
+    m = read_recording(tmp_path / "sil.mcap").monitor
+    n = int(round(2.0 * cfg.simulation.rate_hz))
+    assert len(m.t) == n and summary["missing_samples"] == 0 and summary["lost_commands"] == 0
+    np.testing.assert_allclose(m.t, np.arange(n) / cfg.simulation.rate_hz, atol=1e-12)
+    xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
+    limit, delay = cfg.control.voltage_limit, cfg.simulation.delay_samples
+    reference = simulate(dplant, dctrl, xi, limit, delay)  # the steppers, sample by sample
+    windowed = WindowedLoop(discrete_loop(dplant, dctrl, delay)).run(xi, limit)  # `simulate`
+    for offline in (reference, windowed):
+        scale_z, scale_V = np.max(np.abs(offline.z_A)), np.max(np.abs(offline.V))
+        assert np.max(np.abs(m.z - offline.z_A)) <= 1e-9 * scale_z
+        assert np.max(np.abs(m.V - offline.V)) <= 1e-9 * scale_V
+    assert scale_V > 100.0  # the controller really acted (hundreds of volts)
+    plant = summary["diagnostics"]["plant_node"]
+    assert plant["lockstep_timeouts"] == 0 and plant["rejected_commands"] == 0
+
+
+def test_realtime_run_at_1khz_switches_control_on(tmp_path):
+    s = _sil(
+        tmp_path, ros_env(), "--mode", "realtime", "--open-loop-s", "1.5", "--closed-loop-s", "2.5"
+    )
+    assert s["messages"]["/tail/sensors"] == 4000 and s["missing_samples"] == 0
+    assert s["lost_commands"] == 0
+    assert 1.5 <= s["switch_time_s"] < 1.7  # switched through the service at plant time 1.5 s
+    rec = read_recording(tmp_path / "sil.mcap")
+    span_s = 1e-9 * (rec.sensors.log_ns.max() - rec.sensors.log_ns.min())
+    assert 3999 / span_s > 900.0  # 1 kHz sustained (lateness re-anchors, it does not burst)
+    plant = s["diagnostics"]["plant_node"]
+    assert plant["mode"] == "realtime" and plant["commands"] >= 3990
+    assert s["latency_p50_s"] < 0.005
+    assert {"displacement_A.png", "voltages.png", "latency.png"} <= {
+        p.rsplit("/", 1)[-1] for p in s["artifacts"]
+    }
+
+
+def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path):
+    env = ros_env()
+    ctrl = start_node(
+        "controller_node", {"enabled": True, "watchdog_periods": 50}, env, tmp_path / "c.log"
+    )
+    plant = start_node(
+        "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p.log"
+    )
+    try:
+        before = probe(
+            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "2.5"
+        )
+        assert before["controller_node"]["values"]["watchdog"] == "ok"
+        plant.kill()  # no clean shutdown: samples just stop
+        plant.wait()
+        tripped = probe(env, "/tail/sensors", "--wait-for", "controller_node", "--listen", "2")
+        c = tripped["controller_node"]
+        assert c["values"]["watchdog"] == "tripped" and c["level"] == 2  # ERROR
+        trips = int(c["values"]["watchdog_trips"])  # a loaded machine may trip it earlier too
+        assert trips > int(before["controller_node"]["values"]["watchdog_trips"])
+        assert int(c["values"]["zero_commands"]) > 0
+        plant = start_node(
+            "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p2.log"
+        )
+        resumed = probe(
+            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "3"
+        )
+        assert resumed["controller_node"]["values"]["watchdog"] == "ok"
+        assert resumed["controller_node"]["level"] == 0
+    finally:
+        for p in (plant, ctrl):
+            stop(p)
+        subprocess.run([str(_fastdds()), "shm", "clean"], capture_output=True)
+
+
+def _fastdds():
+    from pathlib import Path
+
+    return Path(sys.executable).parent / "fastdds"
+
+
+def test_malformed_messages_are_rejected_and_counted_not_fatal(tmp_path):
+    env = ros_env()
+    ctrl = start_node("controller_node", {"enabled": True}, env, tmp_path / "c.log")
+    plant = start_node(
+        "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p.log"
+    )
+    try:
+        bad = ["short", "nan", "inf", "huge", "names"]
+        seen = probe(env, "/tail/sensors", *bad, "--wait-for", "controller_node", "plant_node")
+        assert int(seen["controller_node"]["values"]["rejected_samples"]) == len(bad)
+        assert "channels" in seen["controller_node"]["values"]["last_rejection"]
+        seen = probe(env, "/tail/voltage_cmd", *bad, "--wait-for", "plant_node", "controller_node")
+        assert int(seen["plant_node"]["values"]["rejected_commands"]) == len(bad)
+        assert ctrl.poll() is None and plant.poll() is None  # both still running
+        assert int(seen["plant_node"]["values"]["commands"]) > 1000  # and still in the loop
+    finally:
+        for p in (plant, ctrl):
+            stop(p)
+
+
+@pytest.mark.parametrize("bag", [False, True])
+def test_sigterm_leaves_a_complete_recording(tmp_path, bag):
+    env = ros_env()
+    out = tmp_path / ("bag" if bag else "run.mcap")
+    rec = start_node(
+        "recorder_node", {"output": str(out), "bag_directory": bag}, env, tmp_path / "r.log"
+    )
+    plant = start_node(
+        "plant_node",
+        {"mode": "realtime", "start_subscribers": 1, "duration_s": 2.0},
+        env,
+        tmp_path / "p.log",
+    )
+    assert plant.wait(60) == 0
+    assert stop(rec, signal.SIGTERM) == 0
+    path = out / "bag_0.mcap" if bag else out
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None  # the summary section: the file was finalised
+        counts = {
+            summary.channels[c].topic: n
+            for c, n in summary.statistics.channel_message_counts.items()
+        }
+    assert counts["/tail/sensors"] == 2000 and counts["/tail/monitor"] == 2000
+    assert counts["/clock"] == 2000
+    schemas = {s.name for s in summary.schemas.values()}
+    assert {"sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock"} <= schemas
+    if bag:
+        info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert info["storage_identifier"] == "mcap" and info["relative_file_paths"] == [
+            "bag_0.mcap"
+        ]
+        by_topic = {
+            t["topic_metadata"]["name"]: t["message_count"]
+            for t in info["topics_with_message_count"]
+        }
+        assert {t: n for t, n in by_topic.items() if n} == counts  # MCAP omits empty channels
+        assert info["message_count"] == sum(counts.values())
+
+
+@pytest.mark.parametrize(
+    "node, param, value, expected",
+    [
+        ("plant_node", "mode", "fast", "parameter plant_node.mode = 'fast' is invalid"),
+        ("plant_node", "lockstep_timeout_s", "-1.0", "0.001 <= value <= 60"),
+        ("controller_node", "controller", "lqr", "one of 'config', 'lqg'"),
+        ("controller_node", "watchdog_periods", "0", "controller_node.watchdog_periods"),
+        ("recorder_node", "metadata", "'[1, 2]'", "a JSON object of strings"),
+    ],
+)
+def test_bad_parameters_end_the_node_with_a_clear_error(tmp_path, node, param, value, expected):
+    log = tmp_path / "n.log"
+    proc = start_node(
+        node,
+        {param: value, "output": str(tmp_path / "x.mcap")}
+        if node == "recorder_node"
+        else {param: value},
+        ros_env(),
+        log,
+    )
+    assert proc.wait(60) == 2
+    assert expected in log.read_text()
+
+
+def test_plant_node_without_controller_times_out_counted(tmp_path):
+    """Lockstep without any controller: the start handshake gives up after start_timeout_s,
+    then each sample waits lockstep_timeout_s (counted) and the run still ends."""
+    log = tmp_path / "p.log"
+    params = {
+        "mode": "lockstep",
+        "duration_s": 0.02,
+        "start_subscribers": 0,
+        "start_delay_s": 0.0,
+        "start_timeout_s": 0.2,
+        "lockstep_timeout_s": 0.01,
+    }
+    t0 = time.monotonic()
+    proc = start_node("plant_node", params, ros_env(), log)
+    assert proc.wait(60) == 0
+    assert time.monotonic() - t0 < 30
+    assert "done: 20 samples" in log.read_text()

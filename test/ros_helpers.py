@@ -25,9 +25,12 @@ def ros_env() -> dict[str, str]:
     return env
 
 
-def start_node(name: str, params: dict[str, object], env: dict, log: Path) -> subprocess.Popen:
-    """``python -m tail_buffet_ros.nodes.<name> --ros-args -p k:=v ...``, output to ``log``."""
-    args = [a for k, v in params.items() for a in ("-p", f"{k}:={_value(v)}")]
+def start_node(
+    name: str, params: dict[str, object], env: dict, log: Path, *ros_args: str
+) -> subprocess.Popen:
+    """``python -m tail_buffet_ros.nodes.<name> --ros-args [ros_args] -p k:=v ...``, output to
+    ``log``."""
+    args = [*ros_args] + [a for k, v in params.items() for a in ("-p", f"{k}:={_value(v)}")]
     cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
     return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
 

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,8 +122,6 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path)
 
 
 def _fastdds():
-    from pathlib import Path
-
     return Path(sys.executable).parent / "fastdds"
 
 
@@ -212,8 +211,9 @@ def test_bad_parameters_end_the_node_with_a_clear_error(tmp_path, node, param, v
 
 
 def test_plant_node_without_controller_times_out_counted(tmp_path):
-    """Lockstep without any controller: the start handshake gives up after start_timeout_s,
-    then each sample waits lockstep_timeout_s (counted) and the run still ends."""
+    """Lockstep without any controller, parameters from the packaged nodes.yaml with overrides:
+    the start handshake gives up after start_timeout_s, then each sample waits
+    lockstep_timeout_s (counted) and the run still ends."""
     log = tmp_path / "p.log"
     params = {
         "mode": "lockstep",
@@ -224,7 +224,8 @@ def test_plant_node_without_controller_times_out_counted(tmp_path):
         "lockstep_timeout_s": 0.01,
     }
     t0 = time.monotonic()
-    proc = start_node("plant_node", params, ros_env(), log)
+    nodes_yaml = Path(__file__).resolve().parents[1] / "config" / "nodes.yaml"
+    proc = start_node("plant_node", params, ros_env(), log, "--params-file", str(nodes_yaml))
     assert proc.wait(60) == 0
     assert time.monotonic() - t0 < 30
     assert "done: 20 samples" in log.read_text()

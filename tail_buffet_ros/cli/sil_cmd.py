@@ -33,10 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="realtime: wall-clock rate; lockstep: the plant waits for every command",
     )
     parser.add_argument(
-        "--open-loop-s", type=float, default=6.0, metavar="S", help="plant seconds, control off"
+        "--open-loop-s", type=float, default=12.0, metavar="S", help="plant seconds, control off"
     )
     parser.add_argument(
-        "--closed-loop-s", type=float, default=14.0, metavar="S", help="plant seconds, control on"
+        "--closed-loop-s", type=float, default=12.0, metavar="S", help="plant seconds, control on"
     )
     parser.add_argument(
         "--controller",
@@ -98,6 +98,9 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "mode": args.mode,
         "controller": controller,
+        # What the design stage predicts (continuous Lyapunov), for comparison with the record.
+        "design_rms_open": problem.rms_open,
+        "design_rms_closed": tuned.stats.rms_A,
         "design_reduction_pct": 100 * tuned.reduction,
         **run,
         **result.summary,

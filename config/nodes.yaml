@@ -1,0 +1,56 @@
+# Parameters of the tail_buffet_ros nodes, with their defaults and allowed ranges.
+#   ros2 run tail_buffet_ros plant_node --ros-args --params-file config/nodes.yaml
+#   plant_node --ros-args --params-file config/nodes.yaml -p mode:=realtime   (pip install)
+# A value outside its range stops the node with an error naming it (exit code 2).
+# Topics (remappable with -r): /tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock,
+# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller.
+# test/test_node_parameters.py keeps this file equal to the nodes' declarations.
+
+plant_node:
+  ros__parameters:
+    # tail YAML path, or 'default' (packaged)
+    tail_config: default
+    # lockstep: wait for each command (deterministic); realtime: wall-clock rate; one of 'lockstep', 'realtime'
+    mode: lockstep
+    # buffet noise seed; -1: simulation.seed of the tail; -1 <= value
+    seed: -1
+    # simulated seconds before the node stops; 0: run until stopped; 0 <= value (s)
+    duration_s: 0.0
+    # lockstep: longest wait for a command before going on with the held one; 0.001 <= value <= 60 (s)
+    lockstep_timeout_s: 0.5
+    # subscribers to wait for before the first sample: of the sensors (controller, recorder), of the commands (this node, recorder), of the monitor (one fewer); 0 <= value <= 64
+    start_subscribers: 1
+    # wait after the subscribers appear, for the other topics to connect; 0 <= value <= 60 (s)
+    start_delay_s: 0.5
+    # start anyway after this long without the subscribers; 0 <= value <= 3600 (s)
+    start_timeout_s: 30.0
+    # period of /diagnostics; 0.05 <= value <= 60 (s)
+    diagnostics_period_s: 1.0
+
+controller_node:
+  ros__parameters:
+    # tail YAML path, or 'default' (packaged)
+    tail_config: default
+    # output controller; config: control.controller of the tail; one of 'config', 'lqg', 'sof', 'suboptimal', 'off'
+    controller: config
+    # start with control on (else zero voltages until switched)
+    enabled: false
+    # sample periods without sensor data before the voltages go to zero; 1 <= value <= 1e+06
+    watchdog_periods: 50
+    # period of /diagnostics; 0.05 <= value <= 60 (s)
+    diagnostics_period_s: 1.0
+
+recorder_node:
+  ros__parameters:
+    # MCAP file; with bag_directory: the bag folder to create
+    output: tail_buffet.mcap
+    # write a rosbag2 bag folder (the MCAP file and metadata.yaml)
+    bag_directory: false
+    # topics to record (subscribed as soon as they appear in the graph)
+    topics: [/tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock, /diagnostics]
+    # reliable subscription queue depth; 1 <= value <= 1e+06
+    depth: 1000
+    # JSON object of strings stored as the MCAP metadata record 'tail_buffet_ros'
+    metadata: '{}'
+    # period of /diagnostics; 0.05 <= value <= 60 (s)
+    diagnostics_period_s: 1.0

@@ -1,0 +1,49 @@
+"""config/nodes.yaml documents exactly the parameters the nodes declare (no DDS traffic)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tail_buffet_ros.io.schema import build
+from tail_buffet_ros.nodes.parameters import (
+    ControllerParameters,
+    PlantParameters,
+    RecorderParameters,
+    describe,
+)
+
+NODES = {
+    "plant_node": PlantParameters,
+    "controller_node": ControllerParameters,
+    "recorder_node": RecorderParameters,
+}
+FILE = Path(__file__).resolve().parents[1] / "config" / "nodes.yaml"
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_nodes_yaml_lists_every_parameter_with_its_default(node):
+    documented = yaml.safe_load(FILE.read_text())[node]["ros__parameters"]
+    declared = {name: default for name, default, _ in describe(NODES[node])}
+    assert list(documented) == list(declared)
+    for name, default in declared.items():
+        value = documented[name]
+        assert (tuple(value) if isinstance(value, list) else value) == default, name
+
+
+@pytest.mark.parametrize(
+    "node, values, expected",
+    [
+        ("plant_node", {"mode": "fast"}, "one of 'lockstep', 'realtime'"),
+        ("plant_node", {"duration_s": -1}, "0 <= value (s)"),
+        ("plant_node", {"seed": 1.5}, "an integer"),
+        ("controller_node", {"watchdog_periods": 0}, "1 <= value"),
+        ("recorder_node", {"depth": "10"}, "an integer"),
+    ],
+)
+def test_bad_values_name_the_parameter_and_the_range(node, values, expected):
+    with pytest.raises(Exception) as err:
+        build(NODES[node], values, node)
+    assert expected in str(err.value) and f"{node}.{next(iter(values))}" in str(err.value)

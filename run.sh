@@ -38,7 +38,9 @@ case "$mode" in
     "$VENV/bin/tail-buffet" aero --out out/aero "$@"
     "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
     "$VENV/bin/tail-buffet" design --out out/design "$@"
-    exec "$VENV/bin/tail-buffet" simulate --out out/simulate "$@"
+    "$VENV/bin/tail-buffet" simulate --out out/simulate "$@"
+    # The controller in a real ROS 2 loop (plant, controller, recorder nodes; MCAP; analysis).
+    exec "$VENV/bin/tail-buffet" sil --out out/sil "$@"
     ;;
   *)
     echo "usage: ./run.sh [main|test] [extra args]" >&2

@@ -18,11 +18,13 @@ plant_node:
     duration_s: 0.0
     # lockstep: longest wait for a command before going on with the held one; 0.001 <= value <= 60 (s)
     lockstep_timeout_s: 0.5
-    # subscribers to wait for before the first sample: of the sensors (controller, recorder), of the commands (this node, recorder), of the monitor (one fewer); 0 <= value <= 64
-    start_subscribers: 1
-    # wait after the subscribers appear, for the other topics to connect; 0 <= value <= 60 (s)
+    # before the first sample, wait until a controller subscribes to the sensors
+    wait_for_controller: false
+    # before the first sample, wait until a recorder subscribes to every topic
+    wait_for_recorder: false
+    # wait after the subscribers appear, for the other connections to settle; 0 <= value <= 60 (s)
     start_delay_s: 0.5
-    # start anyway after this long without the subscribers; 0 <= value <= 3600 (s)
+    # start anyway after this long without the subscribers or the first answer; 0 <= value <= 3600 (s)
     start_timeout_s: 30.0
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0

@@ -66,7 +66,7 @@ def main() -> None:
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, runtime.STATUS_QOS)
     pub = node.create_publisher(JointState, args.topic, runtime.DATA_QOS)
-    executor = runtime.make_executor(runtime.EXECUTOR)
+    executor = runtime.make_executor()
     executor.add_node(node)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and (

@@ -92,7 +92,7 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path)
         "controller_node", {"enabled": True, "watchdog_periods": 50}, env, tmp_path / "c.log"
     )
     plant = start_node(
-        "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p.log"
+        "plant_node", {"mode": "realtime", "wait_for_controller": True}, env, tmp_path / "p.log"
     )
     try:
         before = probe(
@@ -108,7 +108,10 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path)
         assert trips > int(before["controller_node"]["values"]["watchdog_trips"])
         assert int(c["values"]["zero_commands"]) > 0
         plant = start_node(
-            "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p2.log"
+            "plant_node",
+            {"mode": "realtime", "wait_for_controller": True},
+            env,
+            tmp_path / "p2.log",
         )
         resumed = probe(
             env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "3"
@@ -129,7 +132,7 @@ def test_malformed_messages_are_rejected_and_counted_not_fatal(tmp_path):
     env = ros_env()
     ctrl = start_node("controller_node", {"enabled": True}, env, tmp_path / "c.log")
     plant = start_node(
-        "plant_node", {"mode": "realtime", "start_subscribers": 1}, env, tmp_path / "p.log"
+        "plant_node", {"mode": "realtime", "wait_for_controller": True}, env, tmp_path / "p.log"
     )
     try:
         bad = ["short", "nan", "inf", "huge", "names"]
@@ -154,7 +157,7 @@ def test_sigterm_leaves_a_complete_recording(tmp_path, bag):
     )
     plant = start_node(
         "plant_node",
-        {"mode": "realtime", "start_subscribers": 1, "duration_s": 2.0},
+        {"mode": "realtime", "wait_for_recorder": True, "duration_s": 2.0},
         env,
         tmp_path / "p.log",
     )
@@ -218,7 +221,6 @@ def test_plant_node_without_controller_times_out_counted(tmp_path):
     params = {
         "mode": "lockstep",
         "duration_s": 0.02,
-        "start_subscribers": 0,
         "start_delay_s": 0.0,
         "start_timeout_s": 0.2,
         "lockstep_timeout_s": 0.01,

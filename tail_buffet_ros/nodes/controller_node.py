@@ -21,7 +21,6 @@ from .ros_env import prepare_environment
 
 prepare_environment()  # before any ROS import
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -76,15 +75,15 @@ class ControllerNode(Node):
 
         self.pub_cmd = self.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
-        self.create_subscription(JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS)
-        self.create_service(SetBool, "/tail/control_enable", self._on_enable)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # The watchdog looks 5 times per timeout; zeros go out at the sample rate while tripped.
-        self.create_timer(max(self.dt, self.watchdog_s / 5), self._watchdog, clock=steady)
-        self.zero_timer = self.create_timer(
-            self.dt, self._publish_zeros, clock=steady, autostart=False
+        sub = self.create_subscription(
+            JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS
         )
-        self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
+        srv = self.create_service(SetBool, "/tail/control_enable", self._on_enable)
+        self.waiter = runtime.Waiter(self, [sub], [srv])
+        # Housekeeping, checked between waits: the watchdog 5 times per timeout, zeros at the
+        # sample rate while it is tripped, diagnostics.
+        self.check_period = max(self.dt, self.watchdog_s / 5)
+        self._due = {"watchdog": 0.0, "zeros": 0.0, "diagnostics": 0.0}
         self.get_logger().info(
             f"{self.name} ({dctrl.Ad.shape[0]} states, rho {self.rho:.3g}), control "
             f"{'on' if self.enabled else 'off'}, watchdog {self.watchdog_s * 1e3:g} ms"
@@ -111,7 +110,6 @@ class ControllerNode(Node):
         self.last_sample = start
         if self.tripped:
             self.tripped = False
-            self.zero_timer.cancel()
             self.stepper = ControllerStepper(self.dctrl)
             self.get_logger().info("sensor samples are back: watchdog cleared")
         command = self.stepper.command(y) if self.enabled else self.zeros
@@ -121,6 +119,25 @@ class ControllerNode(Node):
         self.counts["samples"] += 1
         self.counts["commands"] += 1
         self.compute.add(runtime.monotonic() - start)
+
+    def poll(self) -> float:
+        """Wait for samples and requests until the next housekeeping; do it when due."""
+        now = runtime.monotonic()
+        due = min(self._due["watchdog"], self._due["diagnostics"])
+        if self.tripped:
+            due = min(due, self._due["zeros"])
+        self.waiter.wait(min(due - now, 0.05))
+        now = runtime.monotonic()
+        if now >= self._due["watchdog"]:
+            self._due["watchdog"] = now + self.check_period
+            self._watchdog()
+        if self.tripped and now >= self._due["zeros"]:
+            self._due["zeros"] = now + self.dt
+            self._publish_zeros()
+        if now >= self._due["diagnostics"]:
+            self._due["diagnostics"] = now + self.params.diagnostics_period_s
+            self._publish_diagnostics()
+        return 0.0
 
     def _watchdog(self) -> None:
         if self.last_sample is None or runtime.monotonic() - self.last_sample <= self.watchdog_s:
@@ -134,7 +151,6 @@ class ControllerNode(Node):
                 f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
             )
             self._publish_diagnostics()
-            self.zero_timer.reset()
 
     def _publish_zeros(self) -> None:
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
@@ -160,6 +176,7 @@ class ControllerNode(Node):
             "rho": self.rho,
             "enabled": self.enabled,
             "watchdog": "tripped" if self.tripped else "ok",
+            "command_subscribers": self.pub_cmd.get_subscription_count(),
             "rate_hz": (self.counts["samples"] - n_mark) / max(now - t_mark, 1e-9),
             **self.counts,
             **self.compute.summary("compute"),

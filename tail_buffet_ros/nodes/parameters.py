@@ -48,23 +48,22 @@ class PlantParameters:
         hi=60.0,
         unit="s",
     )
-    start_subscribers: int = param(
-        1,
-        "subscribers to wait for before the first sample: of the sensors (controller, "
-        "recorder), of the commands (this node, recorder), of the monitor (one fewer)",
-        lo=0,
-        hi=64,
+    wait_for_controller: bool = param(
+        False, "before the first sample, wait until a controller subscribes to the sensors"
+    )
+    wait_for_recorder: bool = param(
+        False, "before the first sample, wait until a recorder subscribes to every topic"
     )
     start_delay_s: float = param(
         0.5,
-        "wait after the subscribers appear, for the other topics to connect",
+        "wait after the subscribers appear, for the other connections to settle",
         lo=0.0,
         hi=60.0,
         unit="s",
     )
     start_timeout_s: float = param(
         30.0,
-        "start anyway after this long without the subscribers",
+        "start anyway after this long without the subscribers or the first answer",
         lo=0.0,
         hi=3600.0,
         unit="s",

@@ -13,8 +13,8 @@ the same sequence as the offline simulation's block draw.
   (V_k = command of y_{k-1}), as in ``simulate``; with 0, over the same sample.
 - ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
   command has one period to arrive). A command not there in time is a ``missed_command`` (the
-  held one applies); a timer tick later than one period is a ``deadline_miss`` (plant time then
-  slips behind the wall clock instead of bursting).
+  held one applies); a tick later than one period is a ``deadline_miss`` (the next ticks catch
+  up); after a stall of more than 10 periods plant time slips behind the wall clock instead.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ import numpy as np
 from .ros_env import prepare_environment
 
 prepare_environment()  # before any ROS import
-from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
@@ -51,6 +50,7 @@ from .parameters import DEFAULT_TAIL, PlantParameters, declare  # noqa: E402
 
 RING = 4096  # publish times kept for the round-trip measurement (4 s at 1 kHz)
 RESEND_S = 0.02  # lockstep: re-send an unanswered sample after this long
+STALL_PERIODS = 10  # realtime: later than this, plant time slips instead of catching up
 
 
 class PlantNode(Node):
@@ -92,6 +92,7 @@ class PlantNode(Node):
                 "missed_commands",
                 "lockstep_timeouts",
                 "deadline_misses",
+                "stalls",
                 "saturated_samples",
             ),
             0,
@@ -107,15 +108,10 @@ class PlantNode(Node):
             JointState, "/tail/voltage_cmd", self._on_command, runtime.DATA_QOS
         )
         self.created = runtime.monotonic()
-        # Lockstep is event driven (executor); realtime polls: no executor wake-ups, the
-        # commands are taken at each tick (an executor cost 0.1-0.2 ms per wake-up here).
-        self.polled = p.mode == "realtime"
+        # Lockstep waits for the commands (runtime.Waiter); realtime sleeps to each tick and
+        # takes the commands then. Neither spins an executor (0.1-0.2 ms per wake-up here).
+        self.waiter = runtime.Waiter(self, [self.sub_command])
         self._diagnostics_due = 0.0
-        if not self.polled:
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self.start_timer = self.create_timer(0.02, self._try_start, clock=steady)
-            self.create_timer(p.diagnostics_period_s, self._publish_diagnostics, clock=steady)
-            self.create_timer(RESEND_S / 2, self._check_timeout, clock=steady)
         self.get_logger().info(
             f"{p.mode} at {self.rate:g} Hz, {problem.plant.n_states} states, seed {self.seed}, "
             f"delay {self.delay} sample(s), "
@@ -125,26 +121,24 @@ class PlantNode(Node):
     # -- start ---------------------------------------------------------------------------------
     def _try_start(self) -> None:
         p, now = self.params, runtime.monotonic()
-        # The recorder must also hear the controller: count the command topic's subscribers
-        # (this node and the recorder) as well as the sensors' (controller and recorder).
+        # Matched subscriptions as this node's writers see them (what reliable delivery needs).
+        controller, recorder = int(p.wait_for_controller), int(p.wait_for_recorder)
         ready = (
-            self.pub_sensors.get_subscription_count() >= p.start_subscribers
-            and self.count_subscribers("/tail/voltage_cmd") >= p.start_subscribers
-            and self.pub_monitor.get_subscription_count() >= p.start_subscribers - 1
+            self.pub_sensors.get_subscription_count() >= controller + recorder
+            and self.pub_monitor.get_subscription_count() >= recorder
+            and self.pub_clock.get_subscription_count() >= recorder
         )
         if not hasattr(self, "_ready_at"):
             if not ready and now - self.created < p.start_timeout_s:
                 return
             if not ready:
                 self.get_logger().warning(
-                    f"starting without {p.start_subscribers} sensor subscribers "
+                    "starting without the controller or recorder subscriptions "
                     f"(start_timeout_s = {p.start_timeout_s:g} s)"
                 )
             self._ready_at = now
         if now - self._ready_at < p.start_delay_s:
             return
-        if not self.polled:
-            self.start_timer.cancel()
         self.started = True
         self.t0 = runtime.monotonic()
         self._rate_mark = (self.t0, 0)
@@ -235,7 +229,7 @@ class PlantNode(Node):
             self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, self.k * self.dt))
 
     def poll(self) -> float:
-        """Realtime: start, tick and diagnostics when due; seconds until the next tick."""
+        """Start, samples and diagnostics when due; the seconds to sleep."""
         now = runtime.monotonic()
         if now >= self._diagnostics_due:
             self._diagnostics_due = now + self.params.diagnostics_period_s
@@ -243,6 +237,10 @@ class PlantNode(Node):
         if not self.started:
             self._try_start()
             return 0.02
+        if self.params.mode == "lockstep":
+            self.waiter.wait(RESEND_S / 2)  # the answer runs _on_command -> next sample
+            self._check_timeout()
+            return 0.0
         if now >= self.t0 + (self.k + 1) * self.dt:
             self._tick()
         return self.t0 + (self.k + 1) * self.dt - runtime.monotonic()
@@ -253,8 +251,10 @@ class PlantNode(Node):
         if self.held_index != self.k:
             self.counts["missed_commands"] += 1
         lateness = runtime.monotonic() - (self.t0 + (self.k + 1) * self.dt)
-        if lateness > self.dt:  # re-anchor: plant time slips instead of catching up in a burst
+        if lateness > self.dt:
             self.counts["deadline_misses"] += 1
+        if lateness > STALL_PERIODS * self.dt:  # a stall: plant time slips, no long burst
+            self.counts["stalls"] += 1
             self.t0 += lateness
         self._next_sample()
 
@@ -272,6 +272,7 @@ class PlantNode(Node):
                 "lockstep_timeouts",
                 "missed_commands",
                 "deadline_misses",
+                "stalls",
             )
             if c[k]
         ]

@@ -138,8 +138,6 @@ class RecorderNode(Node):
             )
             self.get_logger().info(f"subscribed to {topic} ({type_name})")
 
-    polled = True
-
     def poll(self) -> float:
         """Take every queued message of every topic; discovery and diagnostics when due; the
         seconds until the next poll."""

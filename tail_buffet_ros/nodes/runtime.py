@@ -1,11 +1,10 @@
 """What every node shares: process start and stop, QoS, diagnostics, latency statistics.
 
-:func:`run` starts rclpy on loopback discovery (``ros_env``), spins one node on the
-``EventsExecutor`` (lowest latency measured here; ``SingleThreadedExecutor`` when it is missing),
-and stops cleanly on Ctrl-C and SIGTERM: rclpy's signal handlers shut the context down, ``spin``
-returns or raises ``ExternalShutdownException``, and the node's ``close()`` runs (the recorder
-finalises its file there). A parameter or config error ends the process with exit code 2 and a
-message naming the parameter and its allowed range.
+:func:`run` starts rclpy on loopback discovery (``ros_env``) and calls the node's ``poll()``
+until it is done or SIGINT/SIGTERM arrives; then the node's ``close()`` runs (the recorder
+finalises its file there). Nodes wait for their messages with :class:`Waiter` (one rcl wait set)
+instead of an executor: see there for the measurements behind that. A parameter or config error
+ends the process with exit code 2 and a message naming the parameter and its allowed range.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
@@ -49,16 +49,10 @@ STATUS_QOS = QoSProfile(
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 
-EVENTS, SINGLE = "events", "single_threaded"
-EXECUTOR = SINGLE
-
-
-def make_executor(kind: str):
-    """rclpy.experimental's EventsExecutor or the SingleThreadedExecutor."""
-    if kind == EVENTS:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
+def make_executor():
+    """The SingleThreadedExecutor, for the supervisor's and the tests' few calls (the nodes use
+    :class:`Waiter`). This rclpy's EventsExecutor ignored the context shutdown of SIGINT/SIGTERM
+    in ``spin()`` (spinning a core) and, with our signal handling, lost subscriptions."""
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor()
@@ -66,11 +60,12 @@ def make_executor(kind: str):
 
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Run the node built by ``factory`` until its ``done`` future completes (a node that
-    ends by itself), Ctrl-C or SIGTERM; the process exit code. A node with ``polled`` set
-    spins no executor: its ``poll()`` takes its own messages and returns the seconds to sleep."""
-    # Our own SIGINT/SIGTERM handlers only set a flag, checked between spin_once calls: rclpy's
-    # raise KeyboardInterrupt inside whatever callback runs (measured: inside the recorder's
-    # chunk compression) and its context shutdown left EventsExecutor.spin() spinning a core.
+    ends by itself), Ctrl-C or SIGTERM; the process exit code. The node's ``poll()`` waits for
+    and handles its own messages (:class:`Waiter`, :func:`drain`) and returns the seconds to
+    sleep before the next call."""
+    # Our own SIGINT/SIGTERM handlers only set a flag, checked between polls: rclpy's raise
+    # KeyboardInterrupt inside whatever callback runs (measured: inside the recorder's chunk
+    # compression) and its context shutdown left EventsExecutor.spin() spinning a core.
     argv = list(sys.argv if args is None else args)
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -83,14 +78,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     node = None
     try:
         node = factory()
-        if getattr(node, "polled", False):
-            while not stop and rclpy.ok() and not node.done.done():
-                time.sleep(max(node.poll(), 0.0))
-        else:
-            executor = make_executor(EXECUTOR)
-            executor.add_node(node)
-            while not stop and rclpy.ok() and not node.done.done():
-                executor.spin_once(timeout_sec=0.05)
+        while not stop and rclpy.ok() and not node.done.done():
+            time.sleep(max(node.poll(), 0.0))
     except (ConfigError, DataFileError) as err:
         print(f"{_name(node, args)}: error: {err}", file=sys.stderr)
         return 2
@@ -122,6 +111,45 @@ def drain(subscription, limit: int = 10_000) -> int:
                 subscription.callback(*taken)
             n += 1
     return n
+
+
+class Waiter:
+    """Blocks on a node's subscriptions and services with one rcl wait set, then runs the
+    callbacks of everything that is ready (all queued messages, each pending request).
+
+    Hand-written because neither executor served here: the EventsExecutor of this rclpy ignored
+    shutdown and lost subscriptions, and the SingleThreadedExecutor rebuilds its wait set from
+    every entity of the node on each wake-up (0.1-0.2 ms, measured), which at 1 kHz took the
+    CPU time the loop needs on two cores. This is the executor's own take path
+    (``handle.take_message``, ``service_take_request``) without the rebuild.
+    """
+
+    def __init__(self, node: Node, subscriptions: Sequence, services: Sequence = ()) -> None:
+        self.node, self.subscriptions, self.services = node, list(subscriptions), list(services)
+        self._wait_set = _rclpy.WaitSet(
+            len(self.subscriptions), 0, 0, 0, len(self.services), 0, node.context.handle
+        )
+
+    def wait(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for a message or request; handle whatever is ready."""
+        ws = self._wait_set
+        ws.clear_entities()
+        for sub in self.subscriptions:
+            ws.add_subscription(sub.handle)
+        for srv in self.services:
+            ws.add_service(srv.handle)
+        ws.wait(max(int(timeout_s * 1e9), 0))
+        ready = set(ws.get_ready_entities("subscription"))
+        for sub in self.subscriptions:
+            if sub.handle.pointer in ready:
+                drain(sub)
+        ready = set(ws.get_ready_entities("service")) if self.services else set()
+        for srv in self.services:
+            if srv.handle.pointer in ready:
+                with srv.handle:
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                if header is not None:
+                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
 
 
 def _name(node: Node | None, args: Sequence[str] | None) -> str:

@@ -1,7 +1,8 @@
 """The launch-free orchestration of a SIL run: the three nodes as subprocesses, one supervisor.
 
-Start order: recorder, controller, plant (the plant waits for two sensor subscribers, then
-hands sample 0 over by re-sending it until it is answered). The supervisor is a small rclpy
+Start order: recorder, controller (until its diagnostics report the recorder on its commands),
+plant (which waits for the controller's and the recorder's subscriptions, then hands sample 0
+over by re-sending it until it is answered). The supervisor is a small rclpy
 node in this process: it follows ``/clock``, switches control on through the controller's
 ``SetBool`` service at the open-loop time, and waits for the plant to finish its duration. Then
 the recorder is stopped first (SIGINT: it finalises the MCAP), then the controller. A node that
@@ -27,6 +28,7 @@ import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
@@ -79,7 +81,9 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
             "-p",
             f"duration_s:={plan.duration_s}",
             "-p",
-            "start_subscribers:=2",
+            "wait_for_controller:=true",
+            "-p",
+            "wait_for_recorder:=true",
         ],
     }
 
@@ -93,6 +97,16 @@ class _Supervisor(Node):
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.clock_sub = self.create_subscription(ClockMsg, "/clock", self._on_clock, latest)
         self.enable = self.create_client(SetBool, "/tail/control_enable")
+        self.command_subscribers = 0
+        self.diag_sub = self.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diagnostics, runtime.STATUS_QOS
+        )
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "controller_node":
+                values = {kv.key: kv.value for kv in st.values}
+                self.command_subscribers = int(values.get("command_subscribers", 0))
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -131,13 +145,16 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
     procs: dict[str, subprocess.Popen] = {}
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     sup = _Supervisor()
-    executor = runtime.make_executor(runtime.EXECUTOR)  # for the service call only
+    executor = runtime.make_executor()  # for the service call only
     executor.add_node(sup)
     start = time.monotonic()
     switched_at = None
     try:
-        for name, args in node_arguments(plan).items():
-            procs[name] = _start(name, args, logs, env)
+        arguments = node_arguments(plan)
+        for name in ("recorder_node", "controller_node"):
+            procs[name] = _start(name, arguments[name], logs, env)
+        _await_recorder_on_commands(sup, procs, logs, start + wall_limit_s)
+        procs["plant_node"] = _start("plant_node", arguments["plant_node"], logs, env)
         log.info(
             "sil: %s run, %g s open + %g s closed loop, ROS_DOMAIN_ID %s; logs in %s",
             plan.mode,
@@ -181,6 +198,20 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         "switch_requested_at_s": switched_at,
         "exit_codes": codes,
     }
+
+
+def _await_recorder_on_commands(sup: _Supervisor, procs: dict, logs: Path, deadline: float):
+    """Wait until the controller's command writer has matched the recorder (its diagnostics
+    say so): endpoint discovery here sometimes took seconds, and the plant cannot see that
+    connection from its side."""
+    while sup.command_subscribers < 1:
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise SilError(f"{name} exited with code {proc.returncode}:\n{_tail(logs, name)}")
+        if time.monotonic() > deadline:
+            raise SilError("the recorder never subscribed to the controller's commands")
+        time.sleep(0.05)
+        runtime.drain(sup.diag_sub)
 
 
 def _switch_on(sup: _Supervisor, executor) -> float:

@@ -20,7 +20,7 @@ PROBE = Path(__file__).with_name("ros_probe.py")
 def ros_env() -> dict[str, str]:
     """The environment of one test's processes: a random domain, discovery on loopback."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 200))
+    env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))  # clear of ephemeral ports
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return env
 
@@ -32,7 +32,8 @@ def start_node(
     ``log``."""
     args = [*ros_args] + [a for k, v in params.items() for a in ("-p", f"{k}:={_value(v)}")]
     cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
-    return subprocess.Popen(cmd, stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
+    with open(log, "w") as out:
+        return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env)
 
 
 def _value(v: object) -> str:
@@ -40,10 +41,15 @@ def _value(v: object) -> str:
 
 
 def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-    """Signal a node and wait for it; its exit code."""
+    """Signal a node and wait for it (killed if it does not end); its exit code."""
     if proc.poll() is None:
         proc.send_signal(sig)
-    return proc.wait(timeout)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise
 
 
 def probe(env: dict, *args: str, timeout: float = 60.0) -> dict:

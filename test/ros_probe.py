@@ -1,11 +1,13 @@
 """A test probe on the suite's domain: inject messages, then report the nodes' diagnostics.
 
-    python ros_probe.py TOPIC [KIND ...] --wait-for NODE [NODE ...] [--listen S]
+    python ros_probe.py TOPIC [KIND ...] --wait-for NODE [NODE ...] [--listen S] [--echo TOPIC]
 
 Publishes one JointState per KIND on TOPIC (``short``, ``nan``, ``inf``, ``huge``, ``names``:
-malformed; ``sensors``: a valid sensor sample) once a subscriber is there, listens to
+malformed content; ``future``, ``negative``: valid content with an absurd stamp) once a
+subscriber is there, listens to
 /diagnostics for S seconds, and prints the last status of every node as JSON
-({node: {"level": int, "message": str, "values": {key: value}}}).
+({node: {"level": int, "message": str, "values": {key: value}}}, and with ``--echo TOPIC``
+"echo": the last JointState received there).
 """
 
 from __future__ import annotations
@@ -33,10 +35,12 @@ def message(topic: str, kind: str) -> JointState:
         "inf": [math.inf] + [0.0] * (len(names) - 1),
         "huge": [1e9] + [0.0] * (len(names) - 1),
         "names": [0.0] * len(names),
-        "sensors": [0.0] * len(names),
+        "future": [0.0] * len(names),
+        "negative": [0.0] * len(names),
     }[kind]
     msg = JointState(name=list(reversed(names)) if kind == "names" else names)
     setattr(msg, field, values)
+    msg.header.stamp.sec = {"future": 2**31 - 1, "negative": -5}.get(kind, 0)
     return msg
 
 
@@ -48,6 +52,7 @@ def main() -> None:
         "--wait-for", nargs="*", default=[], help="nodes whose diagnostics must come first"
     )
     parser.add_argument("--listen", type=float, default=2.5)
+    parser.add_argument("--echo", default=None, help="also report the last JointState here")
     args = parser.parse_args()
     rclpy.init()
     node = rclpy.create_node("test_probe")
@@ -65,6 +70,12 @@ def main() -> None:
             }
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, runtime.STATUS_QOS)
+    if args.echo:
+
+        def on_echo(msg: JointState) -> None:
+            last["echo"] = {"name": list(msg.name), "effort": list(msg.effort)}
+
+        node.create_subscription(JointState, args.echo, on_echo, runtime.DATA_QOS)
     pub = node.create_publisher(JointState, args.topic, runtime.DATA_QOS)
     executor = runtime.make_executor()
     executor.add_node(node)

@@ -21,7 +21,13 @@ from ros_helpers import probe, ros_env, start_node, stop
 from tail_buffet_ros.analysis.replay import read_recording
 from tail_buffet_ros.io.config import load_config
 from tail_buffet_ros.simulation.fast import WindowedLoop
-from tail_buffet_ros.simulation.integrate import discrete_loop, simulate, white_noise
+from tail_buffet_ros.simulation.integrate import (
+    ControllerStepper,
+    PlantStepper,
+    discrete_loop,
+    simulate,
+    white_noise,
+)
 from tail_buffet_ros.simulation.sampled_models import sampled_controller, sampled_plant
 
 pytestmark = pytest.mark.slow
@@ -68,6 +74,30 @@ def test_lockstep_run_equals_the_offline_simulation(tmp_path, models):
     assert plant["lockstep_timeouts"] == 0 and plant["rejected_commands"] == 0
 
 
+def test_lockstep_switch_at_a_sample_equals_the_offline_loop(tmp_path, models):
+    """Open loop, then control on from rest at plant time 0.5 s (``enable_at_s``): the same
+    recursion run here with the steppers, switching at that sample."""
+    cfg, dplant, dctrl = models
+    s = _sil(
+        tmp_path, ros_env(), "--mode", "lockstep", "--open-loop-s", "0.5", "--closed-loop-s", "1.0"
+    )
+    m = read_recording(tmp_path / "sil.mcap").monitor
+    rate = cfg.simulation.rate_hz
+    n, k_on = int(round(1.5 * rate)), int(round(0.5 * rate))
+    assert len(m.t) == n and s["lost_commands"] == 0
+    xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
+    plant, ctrl = PlantStepper(dplant, cfg.control.voltage_limit), ControllerStepper(dctrl)
+    held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
+    for k in range(n):
+        y, z[k] = plant.outputs()
+        command = ctrl.command(y) if k >= k_on else np.zeros_like(held)
+        V[k], _ = plant.advance(held, xi[k])  # the one-sample delay
+        held = command
+    assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z))
+    assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V))
+    assert not np.any(m.V[: k_on + 1]) and np.all(np.any(m.V[k_on + 2 :] != 0, axis=1))
+
+
 def test_realtime_run_at_1khz_switches_control_on(tmp_path):
     s = _sil(
         tmp_path, ros_env(), "--mode", "realtime", "--open-loop-s", "1.5", "--closed-loop-s", "2.5"
@@ -77,7 +107,7 @@ def test_realtime_run_at_1khz_switches_control_on(tmp_path):
     assert 1.5 <= s["switch_time_s"] < 1.7  # switched through the service at plant time 1.5 s
     rec = read_recording(tmp_path / "sil.mcap")
     span_s = 1e-9 * (rec.sensors.log_ns.max() - rec.sensors.log_ns.min())
-    assert 3999 / span_s > 900.0  # 1 kHz sustained (lateness re-anchors, it does not burst)
+    assert 3999 / span_s > 900.0  # 1 kHz sustained (late ticks are caught up)
     plant = s["diagnostics"]["plant_node"]
     assert plant["mode"] == "realtime" and plant["commands"] >= 3990
     assert s["latency_p50_s"] < 0.005
@@ -101,7 +131,17 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path)
         assert before["controller_node"]["values"]["watchdog"] == "ok"
         plant.kill()  # no clean shutdown: samples just stop
         plant.wait()
-        tripped = probe(env, "/tail/sensors", "--wait-for", "controller_node", "--listen", "2")
+        tripped = probe(
+            env,
+            "/tail/sensors",
+            "--wait-for",
+            "controller_node",
+            "--listen",
+            "2",
+            "--echo",
+            "/tail/voltage_cmd",
+        )
+        assert tripped["echo"]["effort"] == [0.0] * 9  # zeros on the command topic
         c = tripped["controller_node"]
         assert c["values"]["watchdog"] == "tripped" and c["level"] == 2  # ERROR
         trips = int(c["values"]["watchdog_trips"])  # a loaded machine may trip it earlier too
@@ -135,10 +175,15 @@ def test_malformed_messages_are_rejected_and_counted_not_fatal(tmp_path):
         "plant_node", {"mode": "realtime", "wait_for_controller": True}, env, tmp_path / "p.log"
     )
     try:
+        running = probe(env, "/tail/sensors", "--wait-for", "controller_node", "plant_node")
+        assert int(running["controller_node"]["values"]["samples"]) > 0  # the loop runs
         bad = ["short", "nan", "inf", "huge", "names"]
-        seen = probe(env, "/tail/sensors", *bad, "--wait-for", "controller_node", "plant_node")
-        assert int(seen["controller_node"]["values"]["rejected_samples"]) == len(bad)
-        assert "channels" in seen["controller_node"]["values"]["last_rejection"]
+        stamps = ["future", "negative"]  # valid content, absurd stamps: rejected too
+        seen = probe(
+            env, "/tail/sensors", *bad, *stamps, "--wait-for", "controller_node", "plant_node"
+        )
+        assert int(seen["controller_node"]["values"]["rejected_samples"]) == len(bad + stamps)
+        assert "before plant time 0" in seen["controller_node"]["values"]["last_rejection"]
         seen = probe(env, "/tail/voltage_cmd", *bad, "--wait-for", "plant_node", "controller_node")
         assert int(seen["plant_node"]["values"]["rejected_commands"]) == len(bad)
         assert ctrl.poll() is None and plant.poll() is None  # both still running

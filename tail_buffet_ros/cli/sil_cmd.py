@@ -2,8 +2,9 @@
 
 The models are built (or read from the cache) here first, so the nodes start in about a second;
 then plant, controller and recorder run as subprocesses on one ROS domain (``ROS_DOMAIN_ID`` if
-set, else a random one, so two runs on a machine never meet), DDS discovery on loopback. The
-record ``OUT/sil.mcap`` is analysed as ``tail-buffet analyze`` does, with its plots in ``OUT``.
+set, else a random one of 1-101, so that two runs on a machine almost never meet), DDS discovery
+on loopback. The record ``OUT/sil.mcap`` is analysed as ``tail-buffet analyze`` does, with its
+plots in ``OUT``.
 """
 
 from __future__ import annotations
@@ -66,7 +67,8 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     log.info("sil: models for the nodes (cached after the first run)")
     problem, _ = sampled_plant(cfg, use_cache=not args.no_cache)
     tuned, _ = sampled_controller(cfg, controller, not args.no_cache, problem)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 100)))
+    # 1-101: the domains whose DDS ports stay clear of Linux's ephemeral range.
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     from ..nodes.supervisor import SilPlan, run_sil  # ROS starts here, not at import
 
     seed = args.seed if args.seed is not None else cfg.simulation.seed

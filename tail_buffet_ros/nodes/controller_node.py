@@ -3,12 +3,14 @@
 Each valid sensor sample y_k is answered by V_k = C_d x_c + D_d y_k (``ControllerStepper``, the
 sampled controller of ``tail-buffet simulate``) stamped with the sample's stamp, so the plant
 knows which sample it answers. While control is off the answers are zero and the controller
-state rests at zero; switching on (``std_srvs/SetBool`` on ``/tail/control_enable``) starts it
-from rest. A watchdog on the steady clock publishes zero voltages at the sample rate once no
-valid sample has arrived for ``watchdog_periods`` periods (armed by the first sample; stamped
-with the node's clock), and resumes (from rest) when samples
-return. Malformed samples are counted and not answered; a repeated sample (the lockstep plant
-re-sends unanswered ones) gets the same answer again without stepping the controller.
+state rests at zero; switching on (``std_srvs/SetBool`` on ``/tail/control_enable``, or at the
+plant time ``enable_at_s``) starts it from rest. A watchdog on the steady clock publishes zero
+voltages at the sample rate once no valid sample has arrived for ``watchdog_periods`` periods
+(armed by the first sample; stamped with the node's clock, so they answer no sample: the plant's
+own ``command_hold_periods`` zeroes what it applies), and answers again when samples return.
+Malformed samples are counted and not answered; a repeated sample (the lockstep plant re-sends
+unanswered ones) gets the same answer again without stepping the controller; see
+``_check_stamp`` for stale, restarted and far-future stamps.
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ from ..simulation.sampled_models import channels, sampled_controller  # noqa: E4
 from . import runtime  # noqa: E402
 from .msg_convert import MessageRejected, read_sensors, voltages_message  # noqa: E402
 from .parameters import DEFAULT_TAIL, ControllerParameters, declare  # noqa: E402
+
+
+RESTART_SAMPLES = 5  # older stamps in a row that mean a restarted plant
 
 
 class ControllerNode(Node):
@@ -68,7 +73,9 @@ class ControllerNode(Node):
             ),
             0,
         )
-        self.last_key: tuple[int, int] | None = None  # stamp of the last sample answered
+        self.last_key: int | None = None  # stamp (ns) of the last sample answered
+        self.stale_run = 0  # older samples in a row
+        self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
         self.last_rejection = ""
         self._rate_mark = (runtime.monotonic(), 0)
@@ -93,32 +100,61 @@ class ControllerNode(Node):
         start = runtime.monotonic()
         try:
             y = read_sensors(msg, self.sensor_names)
+            key = self._check_stamp(msg)
         except MessageRejected as err:
             self.counts["rejected_samples"] += 1
             self.last_rejection = str(err)
             return
-        stamp = msg.header.stamp
-        key = (stamp.sec, stamp.nanosec)
-        if self.last_key is not None and key <= self.last_key:
-            # A re-sent sample gets the same answer again (the state must not step twice).
-            if key == self.last_key:
-                self.counts["repeated_samples"] += 1
-                self.pub_cmd.publish(self.last_command)
-            else:
-                self.counts["stale_samples"] += 1
+        if key is None:
             return
         self.last_sample = start
         if self.tripped:
             self.tripped = False
-            self.stepper = ControllerStepper(self.dctrl)
             self.get_logger().info("sensor samples are back: watchdog cleared")
+        if not self.enabled and self.enable_at_ns is not None and key >= self.enable_at_ns:
+            self.enabled, self.enable_at_ns = True, None
+            self.get_logger().info(f"control on at plant time {key * 1e-9:g} s ({self.name})")
         command = self.stepper.command(y) if self.enabled else self.zeros
         self.last_key = key
-        self.last_command = voltages_message(self.patch_names, command, *key)
+        self.last_command = voltages_message(self.patch_names, command, *divmod(key, 10**9))
         self.pub_cmd.publish(self.last_command)
         self.counts["samples"] += 1
         self.counts["commands"] += 1
         self.compute.add(runtime.monotonic() - start)
+
+    def _check_stamp(self, msg: JointState) -> int | None:
+        """The sample's stamp (ns) if it is the next one to answer; None if it was handled.
+
+        A re-sent sample gets the same answer again (the state must not step twice); an older
+        one is stale, unless several come in a row: a restarted plant, answered from rest. A
+        stamp before 0 or further ahead than the watchdog time is rejected.
+        """
+        stamp = msg.header.stamp
+        key = stamp.sec * 10**9 + stamp.nanosec
+        if key < 0:
+            raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
+        last = self.last_key
+        if last is None:
+            return key
+        if key == last:
+            self.counts["repeated_samples"] += 1
+            self.last_sample = runtime.monotonic()
+            self.pub_cmd.publish(self.last_command)
+            return None
+        if key < last:
+            self.counts["stale_samples"] += 1
+            self.stale_run += 1
+            if self.stale_run < RESTART_SAMPLES:
+                return None
+            self.get_logger().info("sample stamps restarted: controller state from rest")
+            self.stepper = ControllerStepper(self.dctrl)
+        elif key - last > self.watchdog_s * 1e9 + 1:
+            raise MessageRejected(
+                f"stamp {key * 1e-9:g} s jumps {(key - last) * 1e-9:g} s past the last sample "
+                f"(more than the watchdog time {self.watchdog_s:g} s)"
+            )
+        self.stale_run = 0
+        return key
 
     def poll(self) -> float:
         """Wait for samples and requests until the next housekeeping; do it when due."""
@@ -145,8 +181,6 @@ class ControllerNode(Node):
         if not self.tripped:
             self.tripped = True
             self.counts["watchdog_trips"] += 1
-            self.stepper = ControllerStepper(self.dctrl)  # resume from rest
-            self.last_key = None  # a restarted plant counts its samples from 0 again
             self.get_logger().warning(
                 f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
             )
@@ -191,12 +225,13 @@ class ControllerNode(Node):
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:
-        """Nothing to finalise."""
+        """Let the last messages reach their subscribers."""
+        runtime.flush(self)
 
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``controller_node``."""
-    return runtime.run(ControllerNode, args)
+    return runtime.run("controller_node", ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -81,20 +81,27 @@ def clock_message(time_s: float) -> Clock:
     return msg
 
 
+def _shown(values: Sequence) -> str:
+    """A received list for an error message, cut short (it is republished in diagnostics)."""
+    items = list(values)
+    text = repr(items[:12])
+    return text if len(items) <= 12 else f"{text[:-1]}, ... ({len(items)} in all)]"
+
+
 def _values(
     msg: JointState, field: str, names: Sequence[str], limit: float, unit: str
 ) -> np.ndarray:
     got = list(msg.name)
     if got != list(names):
-        raise MessageRejected(f"channels {got}; expected {list(names)}")
+        raise MessageRejected(f"channels {_shown(got)}; expected {list(names)}")
     values = np.asarray(getattr(msg, field), dtype=float)
     if values.shape != (len(names),):
         raise MessageRejected(f"{field} has {values.size} values; expected {len(names)}")
     if not np.all(np.isfinite(values)):
-        raise MessageRejected(f"{field} has NaN or infinite values: {values.tolist()}")
+        raise MessageRejected(f"{field} has NaN or infinite values: {_shown(values.tolist())}")
     if np.any(np.abs(values) > limit):
         raise MessageRejected(
-            f"{field} beyond the plausible range +-{limit:g} {unit}: {values.tolist()}"
+            f"{field} beyond the plausible range +-{limit:g} {unit}: {_shown(values.tolist())}"
         )
     return values
 

@@ -48,6 +48,12 @@ class PlantParameters:
         hi=60.0,
         unit="s",
     )
+    command_hold_periods: int = param(
+        50,
+        "apply zero voltages once the latest valid command is older than this many samples",
+        lo=1,
+        hi=1_000_000,
+    )
     wait_for_controller: bool = param(
         False, "before the first sample, wait until a controller subscribes to the sensors"
     )
@@ -82,6 +88,13 @@ class ControllerParameters:
         choices=("config", "lqg", "sof", "suboptimal", "off"),
     )
     enabled: bool = param(False, "start with control on (else zero voltages until switched)")
+    enable_at_s: float = param(
+        -1.0,
+        "switch control on at the first sample stamped at or after this plant time "
+        "(deterministic in lockstep); -1: only through the service",
+        lo=-1.0,
+        unit="s",
+    )
     watchdog_periods: int = param(
         50,
         "sample periods without sensor data before the voltages go to zero",
@@ -137,6 +150,12 @@ def declare(node: Any, cls: type) -> Any:
         descriptor = ParameterDescriptor(description=text, dynamic_typing=True)
         node.declare_parameter(name, declared, descriptor)
         values[name] = node.get_parameter(name).value
+    if node.get_parameter("use_sim_time").value:
+        # No node spins an executor, so rclpy's /clock subscription would never be read.
+        raise ParameterError(
+            f"parameter {node.get_name()}.use_sim_time = True is invalid; allowed: false (the "
+            "nodes keep steady and wall-clock time; the plant publishes /clock for others)"
+        )
     try:
         return build(cls, values, node.get_name())
     except ConfigError as err:

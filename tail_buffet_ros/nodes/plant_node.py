@@ -11,6 +11,8 @@ the same sequence as the offline simulation's block draw.
   the held command, counted). With the tail's
   ``simulation.delay_samples`` = 1 the command answering k is applied over the next sample
   (V_k = command of y_{k-1}), as in ``simulate``; with 0, over the same sample.
+- both: once the latest valid command is older than ``command_hold_periods`` samples, zero
+  voltages are applied (counted: ``zeroed_samples``), as an amplifier's own watchdog would.
 - ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
   command has one period to arrive). A command not there in time is a ``missed_command`` (the
   held one applies); a tick later than one period is a ``deadline_miss`` (the next ticks catch
@@ -73,15 +75,17 @@ class PlantNode(Node):
         ch = channels(cfg)
         self.sensor_names, self.patch_names = ch.sensors, ch.patches
         self.monitor_channels = monitor_names(ch.monitor, ch.patches)
-        self.n_steps = int(round(p.duration_s * self.rate)) or None
+        self.n_steps = None if p.duration_s == 0 else max(1, int(round(p.duration_s * self.rate)))
 
         self.k = 0  # the sample published last
-        self.held = np.zeros(len(ch.patches))  # latest valid command
+        self.zeros = np.zeros(len(ch.patches))
+        self.held = self.zeros  # latest valid command
         self.held_index = -1  # the sample it answers
         self.started = False
         self.waiting_since: float | None = None
         self.sent = np.zeros(RING, dtype=np.int64)  # publish times (ns since the epoch)
         self.round_trip = runtime.Durations()
+        self.lateness = runtime.Durations()  # realtime: tick time after its due time
         self.counts = dict.fromkeys(
             (
                 "samples",
@@ -94,6 +98,7 @@ class PlantNode(Node):
                 "deadline_misses",
                 "stalls",
                 "saturated_samples",
+                "zeroed_samples",
             ),
             0,
         )
@@ -160,6 +165,9 @@ class PlantNode(Node):
             self._advance(self.held)
 
     def _advance(self, command: np.ndarray) -> None:
+        if self.k - self.held_index > self.params.command_hold_periods:
+            command = self.zeros  # the actuators' own watchdog: no fresh command for too long
+            self.counts["zeroed_samples"] += 1
         applied, clipped = self.stepper.advance(command, self.rng.standard_normal(self.n_noise))
         self.counts["saturated_samples"] += int(clipped)
         self.pub_monitor.publish(
@@ -189,26 +197,27 @@ class PlantNode(Node):
             self.last_rejection = str(err)
             return
         index = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt)
-        if not self.started or index <= self.held_index or index > self.k:
+        fresh = self.started and self.held_index < index <= self.k
+        if self.params.mode == "lockstep":  # only the answer to the sample waiting for one
+            fresh = fresh and index == self.k and self.waiting_since is not None
+        if not fresh:
             self.counts["stale_commands"] += 1  # repeated, too late or answering no sample
             return
         self.counts["commands"] += 1
-        if self.k - index < RING:
+        if index > 0 and self.k - index < RING:  # sample 0 waits for the start handshake
             self.round_trip.add(1e-9 * (received_ns - self.sent[index % RING]))
         if self.params.mode == "realtime":
             self.held, self.held_index = command, index
             return
-        if index != self.k or self.waiting_since is None:
-            self.counts["stale_commands"] += 1
-            return
-        self._lockstep_step(command)
+        self._lockstep_step(command, answered=True)
 
-    def _lockstep_step(self, command: np.ndarray) -> None:
+    def _lockstep_step(self, command: np.ndarray, answered: bool) -> None:
         """Sample k answered (or timed out, with the held command): on to k+1."""
         self.waiting_since = None
         if self.delay == 0:
             self._advance(command)
-        self.held, self.held_index = command, self.k
+        if answered:
+            self.held, self.held_index = command, self.k
         self._next_sample()
 
     def _check_timeout(self) -> None:
@@ -222,10 +231,11 @@ class PlantNode(Node):
         limit = p.start_timeout_s if self.k == 0 else p.lockstep_timeout_s
         if waited > limit:
             self.counts["lockstep_timeouts"] += 1
-            self._lockstep_step(self.held)
+            self._lockstep_step(self.held, answered=False)
         elif waited > RESEND_S * (1 + self._resends):
             self._resends += 1
             self.counts["resent_samples"] += 1
+            self.sent[self.k % RING] = time.time_ns()  # the answer will be to this one
             self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, self.k * self.dt))
 
     def poll(self) -> float:
@@ -251,6 +261,7 @@ class PlantNode(Node):
         if self.held_index != self.k:
             self.counts["missed_commands"] += 1
         lateness = runtime.monotonic() - (self.t0 + (self.k + 1) * self.dt)
+        self.lateness.add(max(lateness, 0.0))
         if lateness > self.dt:
             self.counts["deadline_misses"] += 1
         if lateness > STALL_PERIODS * self.dt:  # a stall: plant time slips, no long burst
@@ -286,6 +297,7 @@ class PlantNode(Node):
             "delay_samples": self.delay,
             **c,
             **self.round_trip.summary("round_trip"),
+            **(self.lateness.summary("lateness") if self.params.mode == "realtime" else {}),
             "last_rejection": self.last_rejection,
         }
         level = runtime.WARN if problems else runtime.OK
@@ -293,12 +305,13 @@ class PlantNode(Node):
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:
-        """Nothing to finalise (the recorder keeps the record)."""
+        """Let the last messages (the final diagnostics) reach their subscribers."""
+        runtime.flush(self)
 
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``plant_node``."""
-    return runtime.run(PlantNode, args)
+    return runtime.run("plant_node", PlantNode, args)
 
 
 if __name__ == "__main__":

@@ -85,6 +85,25 @@ def _metadata(text: str) -> dict[str, str]:
     return value
 
 
+def _output(p: RecorderParameters) -> tuple[Path | None, Path]:
+    """(bag folder or None, MCAP path) of the ``output`` parameter."""
+    out = Path(p.output)
+    if not p.bag_directory:
+        if out.is_dir():
+            raise ParameterError(
+                f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a file "
+                "path (it is a folder)"
+            )
+        return None, out
+    if out.exists():
+        raise ParameterError(
+            f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a bag folder "
+            "that does not exist yet"
+        )
+    out.mkdir(parents=True)
+    return out, out / f"{out.name}_0.mcap"
+
+
 class RecorderNode(Node):
     """Raw, reliable subscriptions to the suite's topics, written to one MCAP file."""
 
@@ -93,19 +112,21 @@ class RecorderNode(Node):
         self.done = Future()  # never completes: records until stopped
         p = self.params = declare(self, RecorderParameters)
         metadata = _metadata(p.metadata)
-        out = Path(p.output)
-        if p.bag_directory:
-            if out.exists():
-                raise ParameterError(
-                    f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a bag "
-                    "folder that does not exist yet"
-                )
-            out.mkdir(parents=True)
-            self.folder, path = out, out / f"{out.name}_0.mcap"
-        else:
-            self.folder, path = None, out
-        self.log = McapLog(path, metadata=metadata or None)
-        self.path = path
+        try:  # relative names and remappings resolve as for any subscription
+            self.topics = [self.resolve_topic_name(t) for t in p.topics]
+        except Exception as err:  # rclpy raises its own validation errors
+            raise ParameterError(
+                f"parameter recorder_node.topics = {list(p.topics)} is invalid; allowed: valid "
+                f"ROS topic names ({err})"
+            ) from err
+        self.folder, self.path = _output(p)
+        try:
+            self.log = McapLog(self.path, metadata=metadata or None)
+        except OSError as err:
+            raise ParameterError(
+                f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a writable "
+                f"file path ({err.strerror})"
+            ) from err
         self.qos = QoSProfile(
             depth=p.depth,
             reliability=runtime.DATA_QOS.reliability,
@@ -115,11 +136,10 @@ class RecorderNode(Node):
         self.subscriptions_by_topic: dict[str, object] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
         self._due = {"discover": 0.0, "diagnostics": 0.0}
-        self._discover()
-        self.get_logger().info(f"recording {', '.join(p.topics)} to {path}")
+        self.get_logger().info(f"recording {', '.join(self.topics)} to {self.path}")
 
     def _discover(self) -> None:
-        wanted = set(self.params.topics) - set(self.subscriptions_by_topic)
+        wanted = set(self.topics) - set(self.subscriptions_by_topic)
         if not wanted:
             return
         for topic, types in self.get_topic_names_and_types():
@@ -153,14 +173,12 @@ class RecorderNode(Node):
         return POLL_PERIOD_S
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        if self.log.closed:
-            return
         # Log time: when DDS received it (taken in batches, so not the time of the take).
         received = info.get("received_timestamp") or time.time_ns()
         self.log.write(topic, data, received, info.get("source_timestamp") or received)
 
     def _publish_diagnostics(self) -> None:
-        missing = [t for t in self.params.topics if t not in self.subscriptions_by_topic]
+        missing = [t for t in self.topics if t not in self.subscriptions_by_topic]
         values = {
             "output": str(self.path),
             **{f"messages {t}": n for t, n in self.log.counts.items()},
@@ -174,6 +192,8 @@ class RecorderNode(Node):
         """Finalise the MCAP file (and the bag's metadata.yaml)."""
         if self.log.closed:
             return
+        for sub in self.subscriptions_by_topic.values():  # what arrived since the last poll
+            runtime.drain(sub)
         self.log.close()
         if self.folder is not None:
             write_bag_metadata(
@@ -190,7 +210,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``recorder_node``."""
-    return runtime.run(RecorderNode, args)
+    return runtime.run("recorder_node", RecorderNode, args)
 
 
 if __name__ == "__main__":

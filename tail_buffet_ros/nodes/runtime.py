@@ -12,7 +12,6 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from array import array
 from typing import Callable, Sequence
 
 import numpy as np
@@ -22,6 +21,8 @@ from .ros_env import prepare_environment
 prepare_environment()  # before any ROS import
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
+from rclpy.exceptions import InvalidHandle  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy._rclpy_pybind11 import RCLError  # noqa: E402
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  # noqa: E402
@@ -58,7 +59,7 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
-def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run(name: str, factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Run the node built by ``factory`` until its ``done`` future completes (a node that
     ends by itself), Ctrl-C or SIGTERM; the process exit code. The node's ``poll()`` waits for
     and handles its own messages (:class:`Waiter`, :func:`drain`) and returns the seconds to
@@ -70,7 +71,7 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as err:  # malformed --ros-args
-        print(f"{_name(None, argv)}: error: {err}", file=sys.stderr)
+        print(f"{name}: error: {err}", file=sys.stderr)
         return 2
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -81,7 +82,7 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         while not stop and rclpy.ok() and not node.done.done():
             time.sleep(max(node.poll(), 0.0))
     except (ConfigError, DataFileError) as err:
-        print(f"{_name(node, args)}: error: {err}", file=sys.stderr)
+        print(f"{name}: error: {err}", file=sys.stderr)
         return 2
     finally:
         if node is not None:
@@ -152,12 +153,6 @@ class Waiter:
                     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
 
 
-def _name(node: Node | None, args: Sequence[str] | None) -> str:
-    if node is not None:
-        return node.get_name()
-    return (sys.argv if args is None else list(args) or ["node"])[0].rsplit("/", 1)[-1]
-
-
 def status(node: Node, level: int, message: str, values: dict[str, object]) -> DiagnosticArray:
     """One DiagnosticArray with this node's status and key-values (strings)."""
     st = DiagnosticStatus(
@@ -176,26 +171,43 @@ def _text(value: object) -> str:
 
 
 class Durations:
-    """Measured durations (s) of a whole run, compactly (8 bytes each), with percentiles."""
+    """Measured durations (s): the last ``window`` values (8 bytes each) and the maximum of all,
+    so that a node running for days keeps a fixed size and a fixed cost per summary."""
 
-    def __init__(self) -> None:
-        self._values = array("d")
+    def __init__(self, window: int = 60_000) -> None:
+        self._values = np.empty(window)
+        self._n = 0
+        self._max = -np.inf
 
     def add(self, seconds: float) -> None:
-        self._values.append(seconds)
+        self._values[self._n % self._values.size] = seconds
+        self._n += 1
+        self._max = max(self._max, seconds)
 
     def __len__(self) -> int:
-        return len(self._values)
+        return self._n
 
     def summary(self, prefix: str) -> dict[str, float]:
-        """p50, p99 and max with keys ``prefix_p50_s`` ...; NaN before the first value."""
-        v = np.frombuffer(self._values, dtype=float) if self._values else np.array([np.nan])
-        p50, p99 = np.percentile(v, [50, 99])
+        """p50 and p99 of the window, max of all, keys ``prefix_p50_s`` ...; NaN before the
+        first value."""
+        if self._n == 0:
+            return {f"{prefix}_{q}_s": float("nan") for q in ("p50", "p99", "max")}
+        p50, p99 = np.percentile(self._values[: min(self._n, self._values.size)], [50, 99])
         return {
             f"{prefix}_p50_s": float(p50),
             f"{prefix}_p99_s": float(p99),
-            f"{prefix}_max_s": float(np.max(v)),
+            f"{prefix}_max_s": float(self._max),
         }
+
+
+def flush(node: Node, timeout_s: float = 1.0) -> None:
+    """Wait (bounded) until every reliable publisher of ``node`` has its messages acknowledged:
+    what is published just before the process ends is otherwise lost."""
+    for pub in node.publishers:
+        try:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        except InvalidHandle:  # already destroyed: nothing to wait for
+            continue
 
 
 def monotonic() -> float:

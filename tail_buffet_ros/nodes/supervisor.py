@@ -66,12 +66,15 @@ class SilPlan:
 def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
     """``--ros-args`` of each node."""
     common = ["-p", f"tail_config:={plan.tail_config}"]
-    # Single-quoted: a bare JSON object would parse as a YAML mapping, not a string.
+    # YAML single-quoted (quotes doubled): a bare JSON object would parse as a mapping.
     meta = json.dumps({**plan.metadata, "mode": plan.mode, "seed": str(plan.seed)})
+    meta = meta.replace("'", "''")
     return {
         "recorder_node": ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"],
         "controller_node": common
-        + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"],
+        + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
+        # Lockstep switches at a sample (deterministic); realtime through the service.
+        + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else []),
         "plant_node": common
         + [
             "-p",
@@ -113,9 +116,9 @@ class _Supervisor(Node):
 
 
 def _start(name: str, args: list[str], logs: Path, env: dict) -> subprocess.Popen:
-    logfile = open(logs / f"{name}.log", "w")
     cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
-    return subprocess.Popen(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
+    with open(logs / f"{name}.log", "w") as logfile:  # the child keeps its own descriptor
+        return subprocess.Popen(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
 
 
 def _tail(logs: Path, name: str, lines: int = 15) -> str:
@@ -174,7 +177,12 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
                     )
             if time.monotonic() - start > wall_limit_s:
                 raise SilError(f"the run took longer than {wall_limit_s:g} s of wall time")
-            if switched_at is None and plan.open_loop_s > 0 and sup.sim_time >= plan.open_loop_s:
+            if (
+                plan.mode == "realtime"
+                and switched_at is None
+                and plan.open_loop_s > 0
+                and sup.sim_time >= plan.open_loop_s
+            ):
                 switched_at = _switch_on(sup, executor)
             if sup.sim_time >= next_report:
                 log.info("sil: plant time %.1f / %g s", max(sup.sim_time, 0), plan.duration_s)

@@ -4,7 +4,7 @@
 # A value outside its range stops the node with an error naming it (exit code 2).
 # Topics (remappable with -r): /tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock,
 # /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller.
-# test/test_node_parameters.py keeps this file equal to the nodes' declarations.
+# Written by `python -m tail_buffet_ros.nodes.parameters > config/nodes.yaml`; a test keeps it so.
 
 plant_node:
   ros__parameters:
@@ -18,6 +18,8 @@ plant_node:
     duration_s: 0.0
     # lockstep: longest wait for a command before going on with the held one; 0.001 <= value <= 60 (s)
     lockstep_timeout_s: 0.5
+    # apply zero voltages once the latest valid command is older than this many samples; 1 <= value <= 1e+06
+    command_hold_periods: 50
     # before the first sample, wait until a controller subscribes to the sensors
     wait_for_controller: false
     # before the first sample, wait until a recorder subscribes to every topic
@@ -37,6 +39,8 @@ controller_node:
     controller: config
     # start with control on (else zero voltages until switched)
     enabled: false
+    # switch control on at the first sample stamped at or after this plant time (deterministic in lockstep); -1: only through the service; -1 <= value (s)
+    enable_at_s: -1.0
     # sample periods without sensor data before the voltages go to zero; 1 <= value <= 1e+06
     watchdog_periods: 50
     # period of /diagnostics; 0.05 <= value <= 60 (s)

@@ -8,19 +8,13 @@ import pytest
 import yaml
 
 from tail_buffet_ros.io.schema import build
-from tail_buffet_ros.nodes.parameters import (
-    ControllerParameters,
-    PlantParameters,
-    RecorderParameters,
-    describe,
-)
+from tail_buffet_ros.nodes.parameters import NODES, describe, nodes_yaml
 
-NODES = {
-    "plant_node": PlantParameters,
-    "controller_node": ControllerParameters,
-    "recorder_node": RecorderParameters,
-}
 FILE = Path(__file__).resolve().parents[1] / "config" / "nodes.yaml"
+
+
+def test_nodes_yaml_is_the_generated_text():
+    assert FILE.read_text() == nodes_yaml()
 
 
 @pytest.mark.parametrize("node", NODES)

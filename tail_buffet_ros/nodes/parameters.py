@@ -160,3 +160,44 @@ def declare(node: Any, cls: type) -> Any:
         return build(cls, values, node.get_name())
     except ConfigError as err:
         raise ParameterError(str(err).replace("config: ", "parameter ", 1)) from err
+
+
+NODES = {
+    "plant_node": PlantParameters,
+    "controller_node": ControllerParameters,
+    "recorder_node": RecorderParameters,
+}
+HEADER = """\
+# Parameters of the tail_buffet_ros nodes, with their defaults and allowed ranges.
+#   ros2 run tail_buffet_ros plant_node --ros-args --params-file config/nodes.yaml
+#   plant_node --ros-args --params-file config/nodes.yaml -p mode:=realtime   (pip install)
+# A value outside its range stops the node with an error naming it (exit code 2).
+# Topics (remappable with -r): /tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock,
+# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller.
+# Written by `python -m tail_buffet_ros.nodes.parameters > config/nodes.yaml`; a test keeps it so.
+"""
+
+
+def _yaml_value(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(value) + "]"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if value == "{}":
+        return "'{}'"  # a string, not an empty mapping
+    return str(value)
+
+
+def nodes_yaml() -> str:
+    """The text of ``config/nodes.yaml``: every parameter, described, at its default."""
+    lines = [HEADER]
+    for node, cls in NODES.items():
+        lines += [f"{node}:", "  ros__parameters:"]
+        for name, default, text in describe(cls):
+            lines += [f"    # {text}", f"    {name}: {_yaml_value(default)}"]
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(nodes_yaml(), end="")

@@ -193,12 +193,45 @@ def test_malformed_messages_are_rejected_and_counted_not_fatal(tmp_path):
             stop(p)
 
 
-@pytest.mark.parametrize("bag", [False, True])
-def test_sigterm_leaves_a_complete_recording(tmp_path, bag):
+def _channel_counts(path):
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None  # the summary section: the file was finalised
+    counts = summary.statistics.channel_message_counts
+    return {summary.channels[c].topic: n for c, n in counts.items()}, summary
+
+
+def test_sigterm_mid_stream_leaves_a_complete_recording(tmp_path):
     env = ros_env()
-    out = tmp_path / ("bag" if bag else "run.mcap")
+    out = tmp_path / "run.mcap"
+    rec = start_node("recorder_node", {"output": str(out)}, env, tmp_path / "r.log")
+    plant = start_node(
+        "plant_node", {"mode": "realtime", "wait_for_recorder": True}, env, tmp_path / "p.log"
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while "started" not in (tmp_path / "p.log").read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(2.0)  # about 2000 samples into the recording, chunks open
+        assert stop(rec, signal.SIGTERM) == 0
+    finally:
+        stop(plant)
+    counts, summary = _channel_counts(out)
+    assert (
+        counts["/tail/sensors"] > 1000
+        and abs(counts["/tail/monitor"] - counts["/tail/sensors"]) <= 2
+    )
+    schemas = {s.name for s in summary.schemas.values()}
+    assert {"sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock"} <= schemas
+    rec_log = (tmp_path / "r.log").read_text()
+    assert f"wrote {sum(counts.values())} messages" in rec_log
+
+
+def test_bag_folder_after_sigterm(tmp_path):
+    env = ros_env()
+    out = tmp_path / "bag"
     rec = start_node(
-        "recorder_node", {"output": str(out), "bag_directory": bag}, env, tmp_path / "r.log"
+        "recorder_node", {"output": str(out), "bag_directory": True}, env, tmp_path / "r.log"
     )
     plant = start_node(
         "plant_node",
@@ -208,30 +241,24 @@ def test_sigterm_leaves_a_complete_recording(tmp_path, bag):
     )
     assert plant.wait(60) == 0
     assert stop(rec, signal.SIGTERM) == 0
-    path = out / "bag_0.mcap" if bag else out
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        assert summary is not None  # the summary section: the file was finalised
-        counts = {
-            summary.channels[c].topic: n
-            for c, n in summary.statistics.channel_message_counts.items()
-        }
+    counts, _ = _channel_counts(out / "bag_0.mcap")
     assert counts["/tail/sensors"] == 2000 and counts["/tail/monitor"] == 2000
     assert counts["/clock"] == 2000
-    schemas = {s.name for s in summary.schemas.values()}
-    assert {"sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock"} <= schemas
-    if bag:
-        info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        assert info["storage_identifier"] == "mcap" and info["relative_file_paths"] == [
-            "bag_0.mcap"
-        ]
-        by_topic = {
-            t["topic_metadata"]["name"]: t["message_count"]
+    info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["storage_identifier"] == "mcap" and info["relative_file_paths"] == ["bag_0.mcap"]
+    by_topic = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
+    assert {t: n for t, n in by_topic.items() if n} == counts  # MCAP omits empty channels
+    assert info["message_count"] == sum(counts.values())
+    qos = yaml.safe_load(
+        next(
+            t["topic_metadata"]["offered_qos_profiles"]
             for t in info["topics_with_message_count"]
-        }
-        assert {t: n for t, n in by_topic.items() if n} == counts  # MCAP omits empty channels
-        assert info["message_count"] == sum(counts.values())
+            if t["topic_metadata"]["name"] == "/tail/sensors"
+        )
+    )
+    assert qos and qos[0]["reliability"] == 1  # the plant's reliable writer
 
 
 @pytest.mark.parametrize(

@@ -18,6 +18,7 @@ import signal
 from typing import Any
 
 from ..analysis.replay import analyze, read_recording
+from ..exceptions import SilError
 from ..io.config import default_config_path
 from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, sampled_plant
 from .analyze_cmd import replay_plots
@@ -51,6 +52,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    if args.no_cache:
+        raise ValueError(
+            "sil runs its nodes on the cached models; --no-cache is not available here (the "
+            "cache key already covers every input: a changed config builds new models)"
+        )
     if args.out is None:
         raise ValueError("sil needs --out DIR (the recording, logs and plots go there)")
     if not (args.open_loop_s >= 0 and args.closed_loop_s >= 0):
@@ -65,8 +71,8 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     cfg = args.tail
     controller = args.controller or cfg.control.controller
     log.info("sil: models for the nodes (cached after the first run)")
-    problem, _ = sampled_plant(cfg, use_cache=not args.no_cache)
-    tuned, _ = sampled_controller(cfg, controller, not args.no_cache, problem)
+    problem, _ = sampled_plant(cfg)
+    tuned, _ = sampled_controller(cfg, controller, problem=problem)
     # 1-101: the domains whose DDS ports stay clear of Linux's ephemeral range.
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
     from ..nodes.supervisor import SilPlan, run_sil  # ROS starts here, not at import
@@ -97,6 +103,12 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         signal.signal(signal.SIGTERM, previous)
     result = analyze(read_recording(plan.mcap), cfg.simulation.settle_s)
+    planned = int(round(plan.duration_s * cfg.simulation.rate_hz))
+    if result.summary["n_samples"] < planned:  # e.g. the plant was stopped from outside
+        raise SilError(
+            f"the recording has {result.summary['n_samples']} of the {planned} planned samples "
+            f"({plan.mcap}); see {run['logs']}"
+        )
     summary: dict[str, Any] = {
         "mode": args.mode,
         "controller": controller,

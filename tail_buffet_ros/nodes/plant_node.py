@@ -148,6 +148,7 @@ class PlantNode(Node):
         self.t0 = runtime.monotonic()
         self._rate_mark = (self.t0, 0)
         self._publish_sample()
+        self.get_logger().info("started: sample 0 published")
 
     # -- one sample ----------------------------------------------------------------------------
     def _publish_sample(self) -> None:

@@ -2,7 +2,8 @@
 
 Subscriptions are raw (the CDR bytes as they came off the wire: re-serialising a JointState
 appended junk bytes here) and reliable (a best-effort recorder lost messages at 1 kHz). Each
-configured topic is subscribed when it appears in the ROS graph, with the type found there, so
+configured topic is subscribed when a publisher of it appears in the ROS graph (the channel
+records that publisher's offered QoS), with the type found there, so
 remapped topics and late publishers are recorded too. Log time is the DDS reception time (ns since
 the epoch); publish time is the sender's source timestamp. The file is finalised (summary
 written) on Ctrl-C and SIGTERM: ``close()`` runs on every way out of
@@ -147,6 +148,8 @@ class RecorderNode(Node):
                 continue
             type_name = types[0]
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+            if not offered:  # seen through a subscriber only: wait for a publisher (its QoS)
+                continue
             self.types[topic] = (type_name, qos_yaml(offered))
             self.log.add_channel(topic, type_name, self.types[topic][1])
             self.subscriptions_by_topic[topic] = self.create_subscription(

@@ -117,7 +117,7 @@ def write_recording(path, metadata: dict[str, str] | None = None, n: int = N) ->
 
 
 def _write_oddities(log: McapLog, z: np.ndarray, V: np.ndarray, t: np.ndarray) -> None:
-    """Watchdog zeros, malformed messages and two rounds of diagnostics."""
+    """Watchdog zeros, malformed messages and three rounds of diagnostics."""
     end = T0_NS + N * LOG_STEP_NS
     for k in (1000, 2000, 3000):  # the watchdog's zeros, stamped between samples
         cmd = voltages_message(PATCHES, np.zeros(9), *stamp_of((k + 0.5) / RATE))
@@ -142,6 +142,8 @@ def _write_oddities(log: McapLog, z: np.ndarray, V: np.ndarray, t: np.ndarray) -
                 {"watchdog": "tripped", "round_trip_p50_s": "nan"},
             ),
         },
+        # After the plant's last status (the run is over): not the run's state, left out.
+        {"controller_node": (DiagnosticStatus.ERROR, {"watchdog": "after the end"})},
     ]
     for r, statuses in enumerate(rounds):
         for node, (level, values) in statuses.items():
@@ -204,7 +206,7 @@ def test_latency_losses_and_counts(summary):
     assert summary["skipped_messages"] == 4
     assert summary["messages"] == {
         "/clock": 10,
-        "/diagnostics": 4,
+        "/diagnostics": 5,
         "/tail/monitor": N + 1,
         "/tail/sensors": N - len(GAP) + 1,
         "/tail/voltage_cmd": m + len(REPEATED) + 3 + 2,

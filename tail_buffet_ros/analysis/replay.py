@@ -8,7 +8,7 @@ messages before the cut are used). What the nodes write:
   at the monitor point (m), then ``<patch>.V`` the voltages applied over [t_k, t_k+1) (V);
 - ``/tail/sensors`` (JointState, stamp t_k) and ``/tail/voltage_cmd`` (JointState, stamped with
   the sensor sample it answers): only stamps and log times are used here (losses, latency);
-- ``/diagnostics`` (DiagnosticArray): the last status of each node;
+- ``/diagnostics`` (DiagnosticArray): the last status of each node up to the plant's last one;
 - the metadata record ``tail_buffet_ros`` (strings such as ``rate_hz``, ``controller``).
 
 Times are plant (sim) time from the stamps; latencies come from the log times, i.e. when the
@@ -38,6 +38,7 @@ SENSORS = "/tail/sensors"
 COMMANDS = "/tail/voltage_cmd"
 MONITOR = "/tail/monitor"
 DIAGNOSTICS = "/diagnostics"
+PLANT_NODE = "plant_node"
 METADATA_NAME = "tail_buffet_ros"
 
 #: Shortest segment (s) whose rms is reported; a shorter one says more about its transient.
@@ -191,7 +192,7 @@ class _Collector:
         self.monitor: list[tuple[int, int, float, list[float]]] = []
         self.channel_names: tuple[str, list[str]] | None = None
         self.stamps: dict[str, list[tuple[int, int]]] = {SENSORS: [], COMMANDS: []}
-        self.last_status: dict[str, tuple[int, Any]] = {}
+        self.statuses: list[tuple[int, Any]] = []  # (log time, DiagnosticStatus)
 
     def add(self, record: McapRecord) -> None:
         """Take one record; a message that fails to decode or check is counted, not raised."""
@@ -239,9 +240,18 @@ class _Collector:
         self.stamps[COMMANDS].append((checked_stamp(msg, "effort"), log_time))
 
     def _on_diagnostics(self, msg: Any, log_time: int) -> None:
-        for st in msg.status:
-            if st.name not in self.last_status or log_time >= self.last_status[st.name][0]:
-                self.last_status[st.name] = (log_time, st)
+        self.statuses.extend((log_time, st) for st in msg.status)
+
+    def last_statuses(self) -> dict[str, Any]:
+        """Each node's last status up to the plant's final one: what a node reports after the
+        plant has ended (the controller's watchdog, by design) is not the run's state."""
+        plant = [t for t, st in self.statuses if st.name == PLANT_NODE]
+        end = max(plant) if plant else None
+        last: dict[str, tuple[int, Any]] = {}
+        for t, st in self.statuses:
+            if (end is None or t <= end) and (st.name not in last or t >= last[st.name][0]):
+                last[st.name] = (t, st)
+        return {name: st for name, (_, st) in last.items()}
 
     HANDLERS = {
         MONITOR: _on_monitor,
@@ -302,7 +312,7 @@ def read_recording(path: str | Path) -> Recording:
         log.warning(
             "%s: %d malformed %s messages skipped (first: %s)", path, n, topic, c.reasons[topic]
         )
-    statuses = {name: st for name, (_, st) in c.last_status.items()}
+    statuses = c.last_statuses()
     return Recording(
         path=path,
         metadata=dict(c.metadata),

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import resource
 import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Callable
+
+from tail_buffet_ros.nodes.ros_env import private_environment
 
 BENCH = Path(__file__).resolve().parent
 
@@ -41,12 +42,9 @@ def print_table(rows: dict[str, dict]) -> None:
 
 
 def ros_env() -> dict[str, str]:
-    """This environment with DDS discovery on loopback and a random ROS domain (120-230), so a
-    benchmark never multicasts and never meets another run."""
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(120, 230))
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
+    """This environment with DDS discovery on loopback and a random ROS domain, so a benchmark
+    never multicasts and never meets another run."""
+    return private_environment()
 
 
 def venv_command(script: str, module: str) -> list[str]:

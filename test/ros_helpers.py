@@ -7,22 +7,19 @@ random ``ROS_DOMAIN_ID``, so tests never see each other (or anything else on the
 from __future__ import annotations
 
 import json
-import os
-import random
 import signal
 import subprocess
 import sys
 from pathlib import Path
+
+from tail_buffet_ros.nodes.ros_env import private_environment
 
 PROBE = Path(__file__).with_name("ros_probe.py")
 
 
 def ros_env() -> dict[str, str]:
     """The environment of one test's processes: a random domain, discovery on loopback."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))  # clear of ephemeral ports
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return env
+    return private_environment()
 
 
 def start_node(

@@ -13,13 +13,13 @@ import argparse
 import json
 import logging
 import os
-import random
 import signal
 from typing import Any
 
 from ..analysis.replay import analyze, read_recording
 from ..exceptions import SilError
 from ..io.config import default_config_path
+from ..nodes.ros_env import random_domain_id
 from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, sampled_plant
 from .analyze_cmd import replay_plots
 
@@ -73,8 +73,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     log.info("sil: models for the nodes (cached after the first run)")
     problem, _ = sampled_plant(cfg)
     tuned, _ = sampled_controller(cfg, controller, problem=problem)
-    # 1-101: the domains whose DDS ports stay clear of Linux's ephemeral range.
-    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
+    os.environ.setdefault("ROS_DOMAIN_ID", random_domain_id())
     from ..nodes.supervisor import SilPlan, run_sil  # ROS starts here, not at import
 
     seed = args.seed if args.seed is not None else cfg.simulation.seed

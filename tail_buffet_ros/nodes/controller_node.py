@@ -16,6 +16,7 @@ unanswered ones) gets the same answer again without stepping the controller; see
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 
@@ -78,7 +79,7 @@ class ControllerNode(Node):
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
         self.last_rejection = ""
-        self._rate_mark = (runtime.monotonic(), 0)
+        self.sample_rate = runtime.RateMeter()
 
         self.pub_cmd = self.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
@@ -97,7 +98,7 @@ class ControllerNode(Node):
         )
 
     def _on_sample(self, msg: JointState) -> None:
-        start = runtime.monotonic()
+        start = time.monotonic()
         try:
             y = read_sensors(msg, self.sensor_names)
             key = self._check_stamp(msg)
@@ -120,7 +121,7 @@ class ControllerNode(Node):
         self.pub_cmd.publish(self.last_command)
         self.counts["samples"] += 1
         self.counts["commands"] += 1
-        self.compute.add(runtime.monotonic() - start)
+        self.compute.add(time.monotonic() - start)
 
     def _check_stamp(self, msg: JointState) -> int | None:
         """The sample's stamp (ns) if it is the next one to answer; None if it was handled.
@@ -138,7 +139,7 @@ class ControllerNode(Node):
             return key
         if key == last:
             self.counts["repeated_samples"] += 1
-            self.last_sample = runtime.monotonic()
+            self.last_sample = time.monotonic()
             self.pub_cmd.publish(self.last_command)
             return None
         if key < last:
@@ -158,12 +159,12 @@ class ControllerNode(Node):
 
     def poll(self) -> float:
         """Wait for samples and requests until the next housekeeping; do it when due."""
-        now = runtime.monotonic()
+        now = time.monotonic()
         due = min(self._due["watchdog"], self._due["diagnostics"])
         if self.tripped:
             due = min(due, self._due["zeros"])
         self.waiter.wait(min(due - now, 0.05))
-        now = runtime.monotonic()
+        now = time.monotonic()
         if now >= self._due["watchdog"]:
             self._due["watchdog"] = now + self.check_period
             self._watchdog()
@@ -176,7 +177,7 @@ class ControllerNode(Node):
         return 0.0
 
     def _watchdog(self) -> None:
-        if self.last_sample is None or runtime.monotonic() - self.last_sample <= self.watchdog_s:
+        if self.last_sample is None or time.monotonic() - self.last_sample <= self.watchdog_s:
             return
         if not self.tripped:
             self.tripped = True
@@ -202,16 +203,13 @@ class ControllerNode(Node):
         return response
 
     def _publish_diagnostics(self) -> None:
-        now = runtime.monotonic()
-        t_mark, n_mark = self._rate_mark
-        self._rate_mark = (now, self.counts["samples"])
         values = {
             "controller": self.name,
             "rho": self.rho,
             "enabled": self.enabled,
             "watchdog": "tripped" if self.tripped else "ok",
             "command_subscribers": self.pub_cmd.get_subscription_count(),
-            "rate_hz": (self.counts["samples"] - n_mark) / max(now - t_mark, 1e-9),
+            "rate_hz": self.sample_rate.rate(self.counts["samples"]),
             **self.counts,
             **self.compute.summary("compute"),
             "last_rejection": self.last_rejection,

@@ -103,7 +103,8 @@ class PlantNode(Node):
             0,
         )
         self.last_rejection = ""
-        self._rate_mark = (runtime.monotonic(), 0)
+        self.sample_rate = runtime.RateMeter()
+        self._ready_at: float | None = None  # when the subscriptions were there
 
         self.pub_sensors = self.create_publisher(JointState, "/tail/sensors", runtime.DATA_QOS)
         self.pub_monitor = self.create_publisher(JointState, "/tail/monitor", runtime.DATA_QOS)
@@ -112,7 +113,7 @@ class PlantNode(Node):
         self.sub_command = self.create_subscription(
             JointState, "/tail/voltage_cmd", self._on_command, runtime.DATA_QOS
         )
-        self.created = runtime.monotonic()
+        self.created = time.monotonic()
         # Lockstep waits for the commands (runtime.Waiter); realtime sleeps to each tick and
         # takes the commands then. Neither spins an executor (0.1-0.2 ms per wake-up here).
         self.waiter = runtime.Waiter(self, [self.sub_command])
@@ -125,7 +126,7 @@ class PlantNode(Node):
 
     # -- start ---------------------------------------------------------------------------------
     def _try_start(self) -> None:
-        p, now = self.params, runtime.monotonic()
+        p, now = self.params, time.monotonic()
         # Matched subscriptions as this node's writers see them (what reliable delivery needs).
         controller, recorder = int(p.wait_for_controller), int(p.wait_for_recorder)
         ready = (
@@ -133,7 +134,7 @@ class PlantNode(Node):
             and self.pub_monitor.get_subscription_count() >= recorder
             and self.pub_clock.get_subscription_count() >= recorder
         )
-        if not hasattr(self, "_ready_at"):
+        if self._ready_at is None:
             if not ready and now - self.created < p.start_timeout_s:
                 return
             if not ready:
@@ -145,8 +146,8 @@ class PlantNode(Node):
         if now - self._ready_at < p.start_delay_s:
             return
         self.started = True
-        self.t0 = runtime.monotonic()
-        self._rate_mark = (self.t0, 0)
+        self.t0 = time.monotonic()
+        self.sample_rate.restart()
         self._publish_sample()
         self.get_logger().info("started: sample 0 published")
 
@@ -155,11 +156,12 @@ class PlantNode(Node):
         """Publish /clock and y_k; with the one-sample delay, advance to x_{k+1} right away
         (V_k does not depend on the answer to y_k)."""
         t = self.k * self.dt
-        self._y, self.z = self.stepper.outputs()
+        y, self.z = self.stepper.outputs()
         self.pub_clock.publish(clock_message(t))
-        self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, t))
+        self._sample = sensors_message(self.sensor_names, y, t)  # kept for a re-send
+        self.pub_sensors.publish(self._sample)
         self.sent[self.k % RING] = time.time_ns()  # the clock of DDS reception stamps
-        self.waiting_since = runtime.monotonic()
+        self.waiting_since = time.monotonic()
         self._resends = 0
         self.counts["samples"] += 1
         if self.delay == 1:
@@ -227,7 +229,7 @@ class PlantNode(Node):
         waits for the first answer up to ``start_timeout_s`` (the start handshake)."""
         if self.waiting_since is None or self.done.done():
             return
-        waited = runtime.monotonic() - self.waiting_since
+        waited = time.monotonic() - self.waiting_since
         p = self.params
         limit = p.start_timeout_s if self.k == 0 else p.lockstep_timeout_s
         if waited > limit:
@@ -237,11 +239,11 @@ class PlantNode(Node):
             self._resends += 1
             self.counts["resent_samples"] += 1
             self.sent[self.k % RING] = time.time_ns()  # the answer will be to this one
-            self.pub_sensors.publish(sensors_message(self.sensor_names, self._y, self.k * self.dt))
+            self.pub_sensors.publish(self._sample)
 
     def poll(self) -> float:
         """Start, samples and diagnostics when due; the seconds to sleep."""
-        now = runtime.monotonic()
+        now = time.monotonic()
         if now >= self._diagnostics_due:
             self._diagnostics_due = now + self.params.diagnostics_period_s
             self._publish_diagnostics()
@@ -254,14 +256,14 @@ class PlantNode(Node):
             return 0.0
         if now >= self.t0 + (self.k + 1) * self.dt:
             self._tick()
-        return self.t0 + (self.k + 1) * self.dt - runtime.monotonic()
+        return self.t0 + (self.k + 1) * self.dt - time.monotonic()
 
     def _tick(self) -> None:
         """Realtime: sample k+1 one period after k."""
         runtime.drain(self.sub_command)  # a command that came with the tick counts
         if self.held_index != self.k:
             self.counts["missed_commands"] += 1
-        lateness = runtime.monotonic() - (self.t0 + (self.k + 1) * self.dt)
+        lateness = time.monotonic() - (self.t0 + (self.k + 1) * self.dt)
         self.lateness.add(max(lateness, 0.0))
         if lateness > self.dt:
             self.counts["deadline_misses"] += 1
@@ -272,10 +274,6 @@ class PlantNode(Node):
 
     # -- diagnostics ---------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        now = runtime.monotonic()
-        t_mark, n_mark = self._rate_mark
-        self._rate_mark = (now, self.counts["samples"])
-        rate = (self.counts["samples"] - n_mark) / max(now - t_mark, 1e-9)
         c = self.counts
         problems = [
             k
@@ -285,6 +283,7 @@ class PlantNode(Node):
                 "missed_commands",
                 "deadline_misses",
                 "stalls",
+                "zeroed_samples",
             )
             if c[k]
         ]
@@ -292,7 +291,7 @@ class PlantNode(Node):
             "mode": self.params.mode,
             "started": self.started,
             "sim_time_s": self.k * self.dt,
-            "rate_hz": rate,
+            "rate_hz": self.sample_rate.rate(c["samples"]),
             "target_rate_hz": self.rate,
             "seed": self.seed,
             "delay_samples": self.delay,

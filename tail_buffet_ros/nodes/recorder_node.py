@@ -166,7 +166,7 @@ class RecorderNode(Node):
         seconds until the next poll."""
         for sub in self.subscriptions_by_topic.values():
             runtime.drain(sub)
-        now = runtime.monotonic()
+        now = time.monotonic()
         if now >= self._due["discover"]:
             self._due["discover"] = now + DISCOVERY_PERIOD_S
             self._discover()

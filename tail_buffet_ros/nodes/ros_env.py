@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import os
+import random
 import sys
 
 DISCOVERY = "ROS_AUTOMATIC_DISCOVERY_RANGE"
@@ -21,4 +22,19 @@ def prepare_environment(environ: dict | None = None) -> dict:
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if sys.prefix not in prefixes:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes + [sys.prefix])
+    return env
+
+
+def random_domain_id() -> str:
+    """A random ROS domain of 1-101 (the domains whose DDS ports stay clear of Linux's
+    ephemeral range), so that separate runs on one machine almost never meet."""
+    return str(random.SystemRandom().randint(1, 101))
+
+
+def private_environment() -> dict[str, str]:
+    """A copy of this environment on a random domain with discovery on loopback (forced: for
+    the test and benchmark processes, which must never reach the network)."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["ROS_DOMAIN_ID"] = random_domain_id()
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; it would override the range
     return env

@@ -126,7 +126,7 @@ class Waiter:
     """
 
     def __init__(self, node: Node, subscriptions: Sequence, services: Sequence = ()) -> None:
-        self.node, self.subscriptions, self.services = node, list(subscriptions), list(services)
+        self.subscriptions, self.services = list(subscriptions), list(services)
         self._wait_set = _rclpy.WaitSet(
             len(self.subscriptions), 0, 0, 0, len(self.services), 0, node.context.handle
         )
@@ -184,9 +184,6 @@ class Durations:
         self._n += 1
         self._max = max(self._max, seconds)
 
-    def __len__(self) -> int:
-        return self._n
-
     def summary(self, prefix: str) -> dict[str, float]:
         """p50 and p99 of the window, max of all, keys ``prefix_p50_s`` ...; NaN before the
         first value."""
@@ -200,6 +197,22 @@ class Durations:
         }
 
 
+class RateMeter:
+    """Events per second since the previous reading (the rate a diagnostics period saw)."""
+
+    def __init__(self) -> None:
+        self._mark = (time.monotonic(), 0)
+
+    def restart(self) -> None:
+        self._mark = (time.monotonic(), 0)
+
+    def rate(self, count: int) -> float:
+        """The rate of ``count`` (a running total) since the last call or restart."""
+        now = time.monotonic()
+        (then, before), self._mark = self._mark, (now, count)
+        return (count - before) / max(now - then, 1e-9)
+
+
 def flush(node: Node, timeout_s: float = 1.0) -> None:
     """Wait (bounded) until every reliable publisher of ``node`` has its messages acknowledged:
     what is published just before the process ends is otherwise lost."""
@@ -208,8 +221,3 @@ def flush(node: Node, timeout_s: float = 1.0) -> None:
             pub.wait_for_all_acked(Duration(seconds=timeout_s))
         except InvalidHandle:  # already destroyed: nothing to wait for
             continue
-
-
-def monotonic() -> float:
-    """Seconds of the monotonic clock (what latencies and watchdogs use)."""
-    return time.monotonic()

@@ -8,6 +8,14 @@
 
 plant_node:
   ros__parameters:
+    # period of /diagnostics; 0.05 <= value <= 60 (s)
+    diagnostics_period_s: 1.0
+    # diagnostics levels from what happened over this recent window; 0.1 <= value (s)
+    health_window_s: 2.0
+    # WARN once a fault rate (of the samples in the window) exceeds this; 0 <= value <= 1
+    warn_fraction: 0.1
+    # ERROR once a fault rate (of the samples in the window) exceeds this; 0 <= value <= 1
+    error_fraction: 0.5
     # tail YAML path, or 'default' (packaged)
     tail_config: default
     # lockstep: wait for each command (deterministic); realtime: wall-clock rate; one of 'lockstep', 'realtime'
@@ -18,8 +26,8 @@ plant_node:
     duration_s: 0.0
     # lockstep: longest wait for a command before going on with the held one; 0.001 <= value <= 60 (s)
     lockstep_timeout_s: 0.5
-    # apply zero voltages once the latest valid command is older than this many samples; 1 <= value <= 1e+06
-    command_hold_periods: 50
+    # never apply a command answering a sample older than this many periods: zero voltages instead (and an ERROR); 1 <= value <= 1e+06
+    command_hold_periods: 5
     # before the first sample, wait until a controller subscribes to the sensors
     wait_for_controller: false
     # before the first sample, wait until a recorder subscribes to every topic
@@ -28,11 +36,17 @@ plant_node:
     start_delay_s: 0.5
     # start anyway after this long without the subscribers or the first answer; 0 <= value <= 3600 (s)
     start_timeout_s: 30.0
-    # period of /diagnostics; 0.05 <= value <= 60 (s)
-    diagnostics_period_s: 1.0
 
 controller_node:
   ros__parameters:
+    # period of /diagnostics; 0.05 <= value <= 60 (s)
+    diagnostics_period_s: 1.0
+    # diagnostics levels from what happened over this recent window; 0.1 <= value (s)
+    health_window_s: 2.0
+    # WARN once a fault rate (of the samples in the window) exceeds this; 0 <= value <= 1
+    warn_fraction: 0.1
+    # ERROR once a fault rate (of the samples in the window) exceeds this; 0 <= value <= 1
+    error_fraction: 0.5
     # tail YAML path, or 'default' (packaged)
     tail_config: default
     # output controller; config: control.controller of the tail; one of 'config', 'lqg', 'sof', 'suboptimal', 'off'
@@ -43,8 +57,10 @@ controller_node:
     enable_at_s: -1.0
     # sample periods without sensor data before the voltages go to zero; 1 <= value <= 1e+06
     watchdog_periods: 50
-    # period of /diagnostics; 0.05 <= value <= 60 (s)
-    diagnostics_period_s: 1.0
+    # a stamp up to this many periods ahead continues the timeline; any other re-synchronises once no sample has continued it for this many periods; 1 <= value <= 100000
+    max_gap_periods: 10
+    # after a re-synchronisation, ramp the voltages in over this many samples; 0: no ramp; 0 <= value <= 100000
+    resync_ramp_periods: 20
 
 recorder_node:
   ros__parameters:
@@ -60,3 +76,7 @@ recorder_node:
     metadata: '{}'
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0
+    # close the open MCAP chunk after this much log or wall time: what a killed recorder loses; 0.01 <= value <= 60 (s)
+    chunk_period_s: 0.1
+    # fsync the file at most this often (what power loss can lose on top); 0: never; 0 <= value <= 3600 (s)
+    fsync_period_s: 1.0

@@ -153,11 +153,13 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path)
             env,
             tmp_path / "p2.log",
         )
+        # The resync is a WARN for health_window_s (2 s), then the level is OK again.
         resumed = probe(
-            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "3"
+            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "4.5"
         )
         assert resumed["controller_node"]["values"]["watchdog"] == "ok"
-        assert resumed["controller_node"]["level"] == 0
+        assert resumed["controller_node"]["level"] == 0, resumed["controller_node"]["message"]
+        assert int(resumed["controller_node"]["values"]["resyncs"]) >= 1
     finally:
         for p in (plant, ctrl):
             stop(p)
@@ -182,8 +184,11 @@ def test_malformed_messages_are_rejected_and_counted_not_fatal(tmp_path):
         seen = probe(
             env, "/tail/sensors", *bad, *stamps, "--wait-for", "controller_node", "plant_node"
         )
-        assert int(seen["controller_node"]["values"]["rejected_samples"]) == len(bad + stamps)
-        assert "before plant time 0" in seen["controller_node"]["values"]["last_rejection"]
+        c = seen["controller_node"]["values"]
+        assert int(c["rejected_samples"]) == len(bad) + 1  # the stamp before plant time 0
+        assert "before plant time 0" in c["last_rejection"]
+        assert int(c["discontinuous_samples"]) >= 1  # the far future stamp: dropped, no reset
+        assert int(c["resyncs"]) == 0
         seen = probe(env, "/tail/voltage_cmd", *bad, "--wait-for", "plant_node", "controller_node")
         assert int(seen["plant_node"]["values"]["rejected_commands"]) == len(bad)
         assert ctrl.poll() is None and plant.poll() is None  # both still running

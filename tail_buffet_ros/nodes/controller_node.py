@@ -8,9 +8,10 @@ plant time ``enable_at_s``) starts it from rest. A watchdog on the steady clock 
 voltages at the sample rate once no valid sample has arrived for ``watchdog_periods`` periods
 (armed by the first sample; stamped with the node's clock, so they answer no sample: the plant's
 own ``command_hold_periods`` zeroes what it applies), and answers again when samples return.
-Malformed samples are counted and not answered; a repeated sample (the lockstep plant re-sends
-unanswered ones) gets the same answer again without stepping the controller; see
-``_check_stamp`` for stale, restarted and far-future stamps.
+Malformed samples are counted and not answered. Faults never lock control out: after any gap
+(lost samples, a cut link, a restarted plant, this node paused) the controller re-synchronises on
+the newest sample (``sample_sync``: the rules, and why forged stamps cannot reset it), restarts
+its state from rest with the output ramped in, and answers only the newest sample of a backlog.
 """
 
 from __future__ import annotations
@@ -32,12 +33,9 @@ from std_srvs.srv import SetBool  # noqa: E402
 from ..io.config import load_config  # noqa: E402
 from ..simulation.integrate import ControllerStepper  # noqa: E402
 from ..simulation.sampled_models import channels, sampled_controller  # noqa: E402
-from . import runtime  # noqa: E402
+from . import runtime, sample_sync  # noqa: E402
 from .msg_convert import MessageRejected, read_sensors, voltages_message  # noqa: E402
 from .parameters import DEFAULT_TAIL, ControllerParameters, declare  # noqa: E402
-
-
-RESTART_SAMPLES = 5  # older stamps in a row that mean a restarted plant
 
 
 class ControllerNode(Node):
@@ -67,19 +65,24 @@ class ControllerNode(Node):
                 "samples",
                 "commands",
                 "repeated_samples",
-                "stale_samples",
+                "skipped_samples",
+                "lost_samples",
+                "discontinuous_samples",
+                "resyncs",
                 "rejected_samples",
                 "watchdog_trips",
                 "zero_commands",
             ),
             0,
         )
-        self.last_key: int | None = None  # stamp (ns) of the last sample answered
-        self.stale_run = 0  # older samples in a row
+        self.sync = sample_sync.SampleSync(int(round(self.dt * 1e9)), p.max_gap_periods)
+        self.pending: list[JointState] = []  # samples taken, not yet handled
+        self.ramp_left = 0  # samples of the output ramp after a resync still to go
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
         self.last_rejection = ""
         self.sample_rate = runtime.RateMeter()
+        self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
 
         self.pub_cmd = self.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
@@ -98,64 +101,77 @@ class ControllerNode(Node):
         )
 
     def _on_sample(self, msg: JointState) -> None:
+        self.pending.append(msg)  # answered in _answer, newest first: see there
+
+    def _answer(self) -> None:
+        """Answer what arrived since the last wait: every valid sample steps the controller
+        state in stamp order (a backlog after a pause too, so the state has seen all the data),
+        but only the newest is answered (``skipped_samples``: the others are past their use)."""
+        batch, self.pending = self.pending, []
         start = time.monotonic()
-        try:
-            y = read_sensors(msg, self.sensor_names)
-            key = self._check_stamp(msg)
-        except MessageRejected as err:
-            self.counts["rejected_samples"] += 1
-            self.last_rejection = str(err)
-            return
-        if key is None:
+        answer, repeat = None, False
+        for msg in batch:
+            try:
+                y = read_sensors(msg, self.sensor_names)
+                key = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                if key < 0:
+                    raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
+            except MessageRejected as err:
+                self.counts["rejected_samples"] += 1
+                self.last_rejection = str(err)
+                continue
+            action, lost = self.sync.classify(key, start)
+            if action == sample_sync.REPEAT:  # the lockstep plant re-sent an unanswered one
+                self.counts["repeated_samples"] += 1
+                repeat = True
+                continue
+            if action == sample_sync.DISCONTINUOUS:
+                self.counts["discontinuous_samples"] += 1
+                continue
+            if action == sample_sync.RESYNC:
+                self._resync(key)
+            self.counts["lost_samples"] += lost
+            self.counts["samples"] += 1
+            if answer is not None:
+                self.counts["skipped_samples"] += 1
+            answer, repeat = (key, self._command(key, y)), False
+        if answer is not None:
+            key, command = answer
+            self.last_command = voltages_message(self.patch_names, command, *divmod(key, 10**9))
+        elif not repeat or self.last_command is None:
             return
         self.last_sample = start
         if self.tripped:
             self.tripped = False
             self.get_logger().info("sensor samples are back: watchdog cleared")
-        if not self.enabled and self.enable_at_ns is not None and key >= self.enable_at_ns:
-            self.enabled, self.enable_at_ns = True, None
-            self.get_logger().info(f"control on at plant time {key * 1e-9:g} s ({self.name})")
-        command = self.stepper.command(y) if self.enabled else self.zeros
-        self.last_key = key
-        self.last_command = voltages_message(self.patch_names, command, *divmod(key, 10**9))
         self.pub_cmd.publish(self.last_command)
-        self.counts["samples"] += 1
         self.counts["commands"] += 1
         self.compute.add(time.monotonic() - start)
 
-    def _check_stamp(self, msg: JointState) -> int | None:
-        """The sample's stamp (ns) if it is the next one to answer; None if it was handled.
+    def _resync(self, key: int) -> None:
+        """A new timeline (link back, plant restarted, controller resumed): the controller
+        state from rest, its output ramped in over ``resync_ramp_periods`` samples."""
+        self.counts["resyncs"] += 1
+        self.stepper = ControllerStepper(self.dctrl)
+        self.ramp_left = self.params.resync_ramp_periods
+        self.get_logger().info(
+            f"sample stamps re-synchronised at plant time {key * 1e-9:g} s: controller state "
+            "from rest"
+        )
 
-        A re-sent sample gets the same answer again (the state must not step twice); an older
-        one is stale, unless several come in a row: a restarted plant, answered from rest. A
-        stamp before 0 or further ahead than the watchdog time is rejected.
-        """
-        stamp = msg.header.stamp
-        key = stamp.sec * 10**9 + stamp.nanosec
-        if key < 0:
-            raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
-        last = self.last_key
-        if last is None:
-            return key
-        if key == last:
-            self.counts["repeated_samples"] += 1
-            self.last_sample = time.monotonic()
-            self.pub_cmd.publish(self.last_command)
-            return None
-        if key < last:
-            self.counts["stale_samples"] += 1
-            self.stale_run += 1
-            if self.stale_run < RESTART_SAMPLES:
-                return None
-            self.get_logger().info("sample stamps restarted: controller state from rest")
-            self.stepper = ControllerStepper(self.dctrl)
-        elif key - last > self.watchdog_s * 1e9 + 1:
-            raise MessageRejected(
-                f"stamp {key * 1e-9:g} s jumps {(key - last) * 1e-9:g} s past the last sample "
-                f"(more than the watchdog time {self.watchdog_s:g} s)"
-            )
-        self.stale_run = 0
-        return key
+    def _command(self, key: int, y: np.ndarray) -> np.ndarray:
+        """The voltages answering sample ``key`` (zeros while control is off)."""
+        if not self.enabled and self.enable_at_ns is not None and key >= self.enable_at_ns:
+            self.enabled, self.enable_at_ns = True, None
+            self.get_logger().info(f"control on at plant time {key * 1e-9:g} s ({self.name})")
+        if not self.enabled:
+            return self.zeros
+        command = self.stepper.command(y)
+        if self.ramp_left > 0:  # bumpless: the plant applied zeros during the gap
+            ramp = self.params.resync_ramp_periods
+            command = command * ((ramp - self.ramp_left + 1) / (ramp + 1))
+            self.ramp_left -= 1
+        return command
 
     def poll(self) -> float:
         """Wait for samples and requests until the next housekeeping; do it when due."""
@@ -164,6 +180,8 @@ class ControllerNode(Node):
         if self.tripped:
             due = min(due, self._due["zeros"])
         self.waiter.wait(min(due - now, 0.05))
+        if self.pending:
+            self._answer()
         now = time.monotonic()
         if now >= self._due["watchdog"]:
             self._due["watchdog"] = now + self.check_period
@@ -214,12 +232,20 @@ class ControllerNode(Node):
             **self.compute.summary("compute"),
             "last_rejection": self.last_rejection,
         }
+        recent = self.health.recent(self.counts)
+        values.update({f"recent {k}": v for k, v in recent.items()})
+        level, reasons = self.health.level(
+            recent,
+            per="samples",
+            rates=("skipped_samples", "lost_samples"),
+            events=("rejected_samples", "discontinuous_samples", "resyncs"),
+        )
         if self.tripped:
             level, message = runtime.ERROR, "watchdog tripped: no sensor samples, voltages zero"
-        elif self.counts["rejected_samples"]:
-            level, message = runtime.WARN, "counted: rejected_samples"
+        elif reasons:
+            message = "; ".join(reasons) + f" in the last {self.params.health_window_s:g} s"
         else:
-            level, message = runtime.OK, f"control {'on' if self.enabled else 'off'}"
+            message = f"control {'on' if self.enabled else 'off'}"
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:

@@ -28,7 +28,23 @@ def param(default: Any, help: str, **limits: Any) -> Any:
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantParameters:
+class HealthParameters:
+    """Diagnostics of the loop nodes: levels from the rates over a recent window."""
+
+    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+    health_window_s: float = param(
+        2.0, "diagnostics levels from what happened over this recent window", lo=0.1, unit="s"
+    )
+    warn_fraction: float = param(
+        0.1, "WARN once a fault rate (of the samples in the window) exceeds this", lo=0.0, hi=1.0
+    )
+    error_fraction: float = param(
+        0.5, "ERROR once a fault rate (of the samples in the window) exceeds this", lo=0.0, hi=1.0
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantParameters(HealthParameters):
     """Parameters of ``plant_node``."""
 
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
@@ -49,8 +65,9 @@ class PlantParameters:
         unit="s",
     )
     command_hold_periods: int = param(
-        50,
-        "apply zero voltages once the latest valid command is older than this many samples",
+        5,
+        "never apply a command answering a sample older than this many periods: zero voltages "
+        "instead (and an ERROR)",
         lo=1,
         hi=1_000_000,
     )
@@ -74,11 +91,10 @@ class PlantParameters:
         hi=3600.0,
         unit="s",
     )
-    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
 
 
 @dataclasses.dataclass(frozen=True)
-class ControllerParameters:
+class ControllerParameters(HealthParameters):
     """Parameters of ``controller_node``."""
 
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
@@ -101,7 +117,19 @@ class ControllerParameters:
         lo=1,
         hi=1_000_000,
     )
-    diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+    max_gap_periods: int = param(
+        10,
+        "a stamp up to this many periods ahead continues the timeline; any other re-synchronises "
+        "once no sample has continued it for this many periods",
+        lo=1,
+        hi=100_000,
+    )
+    resync_ramp_periods: int = param(
+        20,
+        "after a re-synchronisation, ramp the voltages in over this many samples; 0: no ramp",
+        lo=0,
+        hi=100_000,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +151,20 @@ class RecorderParameters:
         "{}", "JSON object of strings stored as the MCAP metadata record 'tail_buffet_ros'"
     )
     diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
+    chunk_period_s: float = param(
+        0.1,
+        "close the open MCAP chunk after this much log or wall time: what a killed recorder loses",
+        lo=0.01,
+        hi=60.0,
+        unit="s",
+    )
+    fsync_period_s: float = param(
+        1.0,
+        "fsync the file at most this often (what power loss can lose on top); 0: never",
+        lo=0.0,
+        hi=3600.0,
+        unit="s",
+    )
 
 
 def describe(cls: type) -> list[tuple[str, Any, str]]:

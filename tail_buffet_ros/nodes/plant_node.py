@@ -11,8 +11,10 @@ the same sequence as the offline simulation's block draw.
   the held command, counted). With the tail's
   ``simulation.delay_samples`` = 1 the command answering k is applied over the next sample
   (V_k = command of y_{k-1}), as in ``simulate``; with 0, over the same sample.
-- both: once the latest valid command is older than ``command_hold_periods`` samples, zero
-  voltages are applied (counted: ``zeroed_samples``), as an amplifier's own watchdog would.
+- both: a command answering a sample more than ``command_hold_periods`` periods old is never
+  applied: one arriving that late is stale (a paused controller's backlog), and once the held
+  one is that old zero voltages are applied (counted: ``zeroed_samples``, and the diagnostics
+  say ERROR), as an amplifier's own watchdog would.
 - ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
   command has one period to arrive). A command not there in time is a ``missed_command`` (the
   held one applies); a tick later than one period is a ``deadline_miss`` (the next ticks catch
@@ -76,6 +78,7 @@ class PlantNode(Node):
         self.sensor_names, self.patch_names = ch.sensors, ch.patches
         self.monitor_channels = monitor_names(ch.monitor, ch.patches)
         self.n_steps = None if p.duration_s == 0 else max(1, int(round(p.duration_s * self.rate)))
+        self.max_age = p.command_hold_periods
 
         self.k = 0  # the sample published last
         self.zeros = np.zeros(len(ch.patches))
@@ -104,6 +107,7 @@ class PlantNode(Node):
         )
         self.last_rejection = ""
         self.sample_rate = runtime.RateMeter()
+        self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
         self._ready_at: float | None = None  # when the subscriptions were there
 
         self.pub_sensors = self.create_publisher(JointState, "/tail/sensors", runtime.DATA_QOS)
@@ -168,7 +172,7 @@ class PlantNode(Node):
             self._advance(self.held)
 
     def _advance(self, command: np.ndarray) -> None:
-        if self.k - self.held_index > self.params.command_hold_periods:
+        if self.k - self.held_index > self.max_age:
             command = self.zeros  # the actuators' own watchdog: no fresh command for too long
             self.counts["zeroed_samples"] += 1
         applied, clipped = self.stepper.advance(command, self.rng.standard_normal(self.n_noise))
@@ -200,7 +204,10 @@ class PlantNode(Node):
             self.last_rejection = str(err)
             return
         index = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt)
-        fresh = self.started and self.held_index < index <= self.k
+        # Never older than the hold time (a controller's backlog after a pause), never a sample
+        # not yet published, never older than the command held.
+        age = self.k - index
+        fresh = self.started and index > self.held_index and 0 <= age <= self.max_age
         if self.params.mode == "lockstep":  # only the answer to the sample waiting for one
             fresh = fresh and index == self.k and self.waiting_since is not None
         if not fresh:
@@ -275,18 +282,16 @@ class PlantNode(Node):
     # -- diagnostics ---------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         c = self.counts
-        problems = [
-            k
-            for k in (
-                "rejected_commands",
-                "lockstep_timeouts",
-                "missed_commands",
-                "deadline_misses",
-                "stalls",
-                "zeroed_samples",
-            )
-            if c[k]
-        ]
+        recent = self.health.recent(c)
+        level, reasons = self.health.level(
+            recent,
+            per="samples",
+            rates=("missed_commands", "lockstep_timeouts", "deadline_misses"),
+            events=("rejected_commands", "stalls"),
+        )
+        if recent["zeroed_samples"]:  # no fresh command for longer than the hold time
+            level = runtime.ERROR
+            reasons.insert(0, f"zeroed_samples {recent['zeroed_samples']}")
         values = {
             "mode": self.params.mode,
             "started": self.started,
@@ -296,12 +301,13 @@ class PlantNode(Node):
             "seed": self.seed,
             "delay_samples": self.delay,
             **c,
+            **{f"recent {k}": v for k, v in recent.items()},
             **self.round_trip.summary("round_trip"),
             **(self.lateness.summary("lateness") if self.params.mode == "realtime" else {}),
             "last_rejection": self.last_rejection,
         }
-        level = runtime.WARN if problems else runtime.OK
-        message = ("counted: " + ", ".join(problems)) if problems else "ok"
+        window = f" in the last {self.params.health_window_s:g} s"
+        message = ("; ".join(reasons) + window) if reasons else "ok"
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:

@@ -9,6 +9,7 @@ ends the process with exit code 2 and a message naming the parameter and its all
 
 from __future__ import annotations
 
+import collections
 import signal
 import sys
 import time
@@ -211,6 +212,38 @@ class RateMeter:
         now = time.monotonic()
         (then, before), self._mark = self._mark, (now, count)
         return (count - before) / max(now - then, 1e-9)
+
+
+class HealthWindow:
+    """Counter increments over the last ``window_s`` seconds, for diagnostics levels that say
+    how the node is doing now (cumulative counts of a long healthy run would keep a WARN)."""
+
+    def __init__(self, window_s: float, warn_fraction: float, error_fraction: float) -> None:
+        self.window_s, self.warn, self.error = window_s, warn_fraction, error_fraction
+        self._marks: collections.deque = collections.deque()
+
+    def recent(self, counts: dict[str, int]) -> dict[str, int]:
+        """Record ``counts`` (running totals) now; their increments over the window."""
+        now = time.monotonic()
+        self._marks.append((now, dict(counts)))
+        while len(self._marks) > 2 and now - self._marks[1][0] >= self.window_s:
+            self._marks.popleft()
+        first = self._marks[0][1]
+        return {k: v - first.get(k, 0) for k, v in counts.items()}
+
+    def level(
+        self, recent: dict[str, int], per: str, rates: Sequence[str], events: Sequence[str]
+    ) -> tuple[int, list[str]]:
+        """(level, what raised it): ``rates`` as fractions of ``recent[per]`` against the
+        warn and error fractions, any of ``events`` a WARN."""
+        n = max(recent.get(per, 0), 1)
+        errors = [f"{k} {recent[k] / n:.1%}" for k in rates if recent[k] > self.error * n]
+        warns = [f"{k} {recent[k] / n:.1%}" for k in rates if self.warn * n < recent[k]]
+        warns = [w for w in warns if w not in errors] + [
+            f"{k} {recent[k]}" for k in events if recent[k]
+        ]
+        reasons = errors + warns
+        return (ERROR if errors else WARN if warns else OK), reasons
 
 
 def flush(node: Node, timeout_s: float = 1.0) -> None:

@@ -1,0 +1,53 @@
+"""Which received sensor samples the controller answers: the timeline of plant sample stamps.
+
+A plant publishes samples stamped t_k = k dt, one after the other. Faults break that sequence:
+samples lost on the way (a cut link, a paused process), a restarted plant (stamps back at 0), a
+paused controller that wakes up to a backlog, and forged stamps from anyone on the domain. The
+rules (no ROS here, so they are tested without a graph):
+
+- a stamp equal to the last answered one is a re-sent sample: answered again, no state step;
+- a stamp up to ``max_gap_periods`` ahead of the last continues the timeline (``next``; the
+  samples in between were lost);
+- any other stamp (further ahead, or older) starts a new timeline only when the current one has
+  gone quiet, i.e. no sample continued it for ``max_gap_periods`` periods of the controller's
+  own steady clock (``resync``: a cut link returned, the plant restarted, the controller was
+  paused); while the current timeline is live such a stamp is ``discontinuous`` and dropped, so a
+  forged old or future stamp cannot reset the controller, nor lock it out: a stamp is never
+  refused for good, the next quiet period re-synchronises on whatever the plant publishes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+START, NEXT, REPEAT, RESYNC, DISCONTINUOUS = "start", "next", "repeat", "resync", "discontinuous"
+
+
+@dataclass
+class SampleSync:
+    """The timeline state: the last answered stamp (ns) and when it was accepted (s)."""
+
+    dt_ns: int
+    max_gap_periods: int
+    last_key: int | None = None
+    last_accepted_s: float = float("-inf")
+
+    def classify(self, key: int, now_s: float) -> tuple[str, int]:
+        """(action, samples lost before this one) for the sample stamped ``key`` (ns) taken at
+        ``now_s`` (steady clock); accepted samples (every action but ``repeat`` and
+        ``discontinuous``) become the last one."""
+        last = self.last_key
+        if last is None:
+            return self._accept(key, now_s, START, 0)
+        if key == last:
+            return REPEAT, 0
+        ahead = key - last
+        if 0 < ahead <= self.max_gap_periods * self.dt_ns + self.dt_ns // 2:
+            return self._accept(key, now_s, NEXT, max(round(ahead / self.dt_ns) - 1, 0))
+        if now_s - self.last_accepted_s > self.max_gap_periods * self.dt_ns * 1e-9:
+            return self._accept(key, now_s, RESYNC, 0)
+        return DISCONTINUOUS, 0
+
+    def _accept(self, key: int, now_s: float, action: str, lost: int) -> tuple[str, int]:
+        self.last_key, self.last_accepted_s = key, now_s
+        return action, lost

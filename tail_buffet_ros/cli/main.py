@@ -23,6 +23,7 @@ from . import (
     control_cmd,
     model_cmd,
     placement_cmd,
+    recover_cmd,
     sil_cmd,
 )
 
@@ -68,6 +69,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "statistics and plots of a recorded SIL run (MCAP): rms reduction, latency, losses",
         analyze_cmd.run_analyze,
         analyze_cmd.add_arguments,
+    ),
+    "recover": (
+        "rewrite a truncated recording (recorder killed, disk full) as a complete MCAP file",
+        recover_cmd.run_recover,
+        recover_cmd.add_arguments,
     ),
 }
 

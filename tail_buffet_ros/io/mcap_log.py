@@ -5,6 +5,14 @@ each introduced by a line of 80 ``=`` and ``MSG: pkg/Type`` (rosbag2's conventio
 mcap-ros2-support does not generate it). The ``.msg`` files come from the installed ROS packages
 (the ament prefixes, which include the Python prefix where the PyPI wheels install them). Chunks
 are zstd-compressed; ``close()`` writes the summary, so a finalised file is complete.
+
+Crash safety: a chunk is closed (compressed and handed to the OS) when it reaches ``chunk_size``
+bytes, when its messages span ``chunk_period_s`` of log time, and, through :meth:`McapLog.tick`,
+once it has been open for ``chunk_period_s`` of wall time; the file is fsync'ed every
+``fsync_period_s``. So a killed recorder loses at most the open chunk (about ``chunk_period_s``),
+and power loss at most ``fsync_period_s`` more; ``tail-buffet recover`` (:mod:`.mcap_recover`)
+rewrites such a file with its summary. The file is written unbuffered (a few ``write`` calls per
+chunk): after a failed write (disk full) the file is exactly a prefix of the stream, with no gap.
 """
 
 from __future__ import annotations
@@ -12,6 +20,7 @@ from __future__ import annotations
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -82,24 +91,100 @@ def message_definition(type_name: str) -> str:
     return "\n".join(part.rstrip("\n") for part in parts) + "\n"
 
 
-class McapLog:
-    """An MCAP file of raw CDR messages; one channel per topic."""
+#: Largest chunk (bytes of uncompressed records) before it is closed regardless of its span.
+CHUNK_SIZE = 1024 * 1024
+#: Bytes of a message record besides its data (opcode, length, channel, sequence, two times).
+MESSAGE_OVERHEAD = 31
 
-    def __init__(self, path: str | os.PathLike, metadata: dict[str, str] | None = None) -> None:
+
+class RawFile:
+    """An unbuffered, write-only file for :class:`mcap.writer.Writer` (``write``, ``tell``,
+    ``flush``): every ``write`` goes to the OS completely or raises, so what is on disk is always
+    a prefix of what was written (a buffered file could drop a middle part after ENOSPC)."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.position = 0  # bytes written
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            self.position += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        """Nothing is buffered here."""
+
+    def fsync(self) -> None:
+        os.fsync(self.fd)
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            fd, self.fd = self.fd, -1
+            os.close(fd)
+
+
+class McapLog:
+    """An MCAP file of raw CDR messages; one channel per topic.
+
+    ``chunk_period_s``: longest span of log time in one chunk and longest wall time a chunk stays
+    open (with :meth:`tick`); ``fsync_period_s``: fsync at most this often (0: never). An
+    ``OSError`` of the file (ENOSPC, EIO) propagates from :meth:`write`, :meth:`tick` and
+    :meth:`close`; then :meth:`abort` closes the file as it is (recoverable up to
+    :attr:`flushed_end_ns`).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        metadata: dict[str, str] | None = None,
+        chunk_period_s: float = 0.1,
+        fsync_period_s: float = 1.0,
+        chunk_size: int = CHUNK_SIZE,
+    ) -> None:
+        if not chunk_period_s > 0 or not fsync_period_s >= 0 or chunk_size < 1:
+            raise ValueError(
+                f"McapLog: chunk_period_s {chunk_period_s} must be > 0, fsync_period_s "
+                f"{fsync_period_s} >= 0, chunk_size {chunk_size} >= 1"
+            )
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library="tail_buffet_ros")
-        if metadata:
-            self._writer.add_metadata("tail_buffet_ros", metadata)
+        self._file = RawFile(self.path)
+        self._period_ns = int(round(chunk_period_s * 1e9))
+        self._period_s, self._fsync_period_s = chunk_period_s, fsync_period_s
+        self._chunk_size = chunk_size
+        # The writer's own size limit stays as a backstop (it also counts schemas, channels).
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.start_ns: int | None = None  # log times of the first and the last message
         self.end_ns: int | None = None
+        #: In closed chunks handed to the OS (what a killed process leaves): the last log time and
+        #: the number of messages.
+        self.flushed_end_ns: int | None = None
+        self.flushed_messages = 0
+        #: The last message of each topic in a closed chunk (e.g. the plant time on disk).
+        self.flushed_last: dict[str, bytes] = {}
+        self._open_last: dict[str, bytes] = {}
+        self.chunks = 0  # closed by this class (by span, age or close)
         self.closed = False
+        self._messages = 0
+        self._open: tuple[int, int, float, int] | None = None  # lo_ns, hi_ns, opened, bytes
+        self._synced = (time.monotonic(), 0)  # when, bytes written then
+        try:
+            self._writer.start(profile="ros2", library="tail_buffet_ros")
+            if metadata:
+                self._writer.add_metadata("tail_buffet_ros", metadata)
+        except BaseException:
+            self._file.close()
+            raise
 
     def add_channel(self, topic: str, type_name: str, qos_yaml: str = "") -> int:
         """Register ``topic`` carrying ``pkg/msg/Type``; returns the channel id."""
@@ -121,7 +206,18 @@ class McapLog:
     def write(
         self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None
     ) -> None:
-        """Append one serialized message of a registered topic."""
+        """Append one serialized message of a registered topic (closing the open chunk first
+        when this message would stretch it past ``chunk_period_s`` of log time)."""
+        size = len(data) + MESSAGE_OVERHEAD
+        if self._open is not None:
+            lo, hi, opened, nbytes = self._open
+            lo, hi = min(lo, log_time_ns), max(hi, log_time_ns)
+            if hi - lo > self._period_ns or nbytes + size > self._chunk_size:
+                self.flush()
+            else:
+                self._open = (lo, hi, opened, nbytes + size)
+        if self._open is None:
+            self._open = (log_time_ns, log_time_ns, time.monotonic(), size)
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
         self._writer.add_message(
             channel_id=self._channels[topic],
@@ -132,14 +228,59 @@ class McapLog:
         )
         self._sequence[topic] += 1
         self.counts[topic] += 1
+        self._open_last[topic] = data
+        self._messages += 1
         if self.start_ns is None:
             self.start_ns = log_time_ns
         self.end_ns = log_time_ns
 
+    def flush(self) -> None:
+        """Close the open chunk (if it has messages): compressed, indexed, written to the OS."""
+        if self._open is None:
+            return
+        hi = self._open[1]
+        self._writer.flush()
+        self._open = None
+        self.chunks += 1
+        self.flushed_end_ns = hi if self.flushed_end_ns is None else max(self.flushed_end_ns, hi)
+        self.flushed_messages = self._messages
+        self.flushed_last.update(self._open_last)
+        self._open_last = {}
+
+    def tick(self, now: float | None = None) -> None:
+        """Close the open chunk once it is ``chunk_period_s`` old (wall time, ``time.monotonic``),
+        and fsync when ``fsync_period_s`` has passed since the last fsync and bytes were
+        written since; call it often (the recorder does on every poll)."""
+        now = time.monotonic() if now is None else now
+        if self._open is not None and now - self._open[2] >= self._period_s:
+            self.flush()
+        synced_at, synced_bytes = self._synced
+        if (
+            self._fsync_period_s > 0
+            and now - synced_at >= self._fsync_period_s
+            and self._file.position > synced_bytes
+        ):
+            self._file.fsync()
+            self._synced = (now, self._file.position)
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the OS so far."""
+        return self._file.position
+
     def close(self) -> None:
-        """Write the summary and close the file (idempotent)."""
+        """Write the summary, fsync and close the file (idempotent)."""
         if self.closed:
             return
+        self.flush()
         self._writer.finish()
+        if self._fsync_period_s > 0:
+            self._file.fsync()
+        self._file.close()
+        self.closed = True
+
+    def abort(self) -> None:
+        """Close the file as it is, writing nothing more (after a failed write: the file is a
+        prefix of the stream, recoverable up to the last closed chunk)."""
         self._file.close()
         self.closed = True

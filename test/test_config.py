@@ -46,7 +46,7 @@ def _set(raw, path: str, value):
         (
             "geometry.thickness",
             -0.003,
-            r"tail.geometry.thickness = -0.003 is invalid; allowed: 0 < value (m)",
+            r"tail.geometry.thickness = -0.003 is invalid; allowed: 1e-05 <= value <= 0.5 (m)",
         ),
         (
             "geometry.thickness",
@@ -54,7 +54,11 @@ def _set(raw, path: str, value):
             "tail.geometry.thickness = 'thick' is invalid; allowed: a number",
         ),
         ("material.nu", 0.5, "tail.material.nu = 0.5 is invalid; allowed: -1 < value < 0.5"),
-        ("material.E", 0, "tail.material.E = 0 is invalid; allowed: 0 < value (Pa)"),
+        (
+            "material.E",
+            0,
+            "tail.material.E = 0 is invalid; allowed: 1e+08 <= value <= 1e+12 (Pa)",
+        ),
         ("mesh.n_chord", 2.5, "tail.mesh.n_chord = 2.5 is invalid; allowed: an integer"),
         ("mesh.n_span", True, "tail.mesh.n_span = True is invalid; allowed: an integer"),
         (

@@ -7,6 +7,7 @@ along z, the patches bonded on the +z face.
 
 from __future__ import annotations
 
+import codecs
 import dataclasses
 import hashlib
 import json
@@ -22,20 +23,37 @@ import numpy as np
 import yaml
 
 from ..exceptions import ConfigError
+from .bounded_load import read_bounded, shown
 from .schema import build, spec
 
 Matrix = tuple[tuple[float, ...], ...]
+
+#: Most patches (and most sensors) of a tail; the overlap check is quadratic in their number.
+MAX_PATCHES = 200
+#: Largest plate thickness as a fraction of the smaller (root or tip) chord.
+MAX_THICKNESS_TO_CHORD = 0.25
+#: Plausible densities of solids (kg/m^3): aerogels excepted, nothing denser than osmium.
+RHO_RANGE = (10.0, 25000.0)
 
 
 @dataclass(frozen=True)
 class Geometry:
     """Trapezoidal fin planform, root clamped (metres, degrees)."""
 
-    root_chord: float = spec(lo=0, lo_open=True, unit="m")
-    tip_chord: float = spec(lo=0, lo_open=True, unit="m")
-    span: float = spec(lo=0, lo_open=True, unit="m")
+    root_chord: float = spec(lo=1e-3, hi=100, unit="m")
+    tip_chord: float = spec(lo=1e-3, hi=100, unit="m")
+    span: float = spec(lo=1e-3, hi=100, unit="m")
     sweep_le_deg: float = spec(lo=-60, hi=75, unit="deg")
-    thickness: float = spec(lo=0, lo_open=True, unit="m")
+    thickness: float = spec(lo=1e-5, hi=0.5, unit="m")
+
+    def __post_init__(self) -> None:
+        smallest = min(self.root_chord, self.tip_chord)
+        if self.thickness > MAX_THICKNESS_TO_CHORD * smallest:
+            raise ConfigError(
+                f"config: tail.geometry.thickness = {self.thickness!r} is invalid; allowed: "
+                f"at most {MAX_THICKNESS_TO_CHORD:g} x the smaller chord = "
+                f"{MAX_THICKNESS_TO_CHORD * smallest:.4g} (m; a plate, not a block)"
+            )
 
     def x_leading_edge(self, y: Any) -> Any:
         """Leading-edge x at span station y."""
@@ -67,9 +85,9 @@ class Geometry:
 class Material:
     """Isotropic host material."""
 
-    E: float = spec(lo=0, lo_open=True, unit="Pa")
+    E: float = spec(lo=1e8, hi=1e12, unit="Pa")
     nu: float = spec(lo=-1, hi=0.5, lo_open=True, hi_open=True)
-    rho: float = spec(lo=0, lo_open=True, unit="kg/m^3")
+    rho: float = spec(lo=RHO_RANGE[0], hi=RHO_RANGE[1], unit="kg/m^3")
 
 
 @dataclass(frozen=True)
@@ -102,9 +120,9 @@ class StrainForm:
 class Piezo:
     """Patch material and thickness; poled along z (thickness), bottom electrode grounded."""
 
-    name: str = spec()
-    thickness: float = spec(lo=0, lo_open=True, unit="m")
-    rho: float = spec(lo=0, lo_open=True, unit="kg/m^3")
+    name: str = spec(max_len=200)
+    thickness: float = spec(lo=1e-6, hi=0.05, unit="m")
+    rho: float = spec(lo=RHO_RANGE[0], hi=RHO_RANGE[1], unit="kg/m^3")
     voigt_order: str = spec(choices=("ansys", "ieee"))
     stress_form: StressForm | None = spec(None)
     strain_form: StrainForm | None = spec(None)
@@ -132,6 +150,11 @@ class Piezo:
                     f"piezo.{fld.name} must be a {rows}x{cols} matrix (list of {rows} "
                     f"rows of {cols} numbers)"
                 )
+        # Plausibility of the constants (symmetric positive-definite c_E/s_E and permittivities,
+        # bounded coupling, Eq. 5 giving a positive-definite eps_S): materials.py says how.
+        from ..structure.materials import check_piezo_constants
+
+        check_piezo_constants(self)
 
 
 @dataclass(frozen=True)
@@ -142,7 +165,7 @@ class Patch:
     on a tapered fin), so the patch conforms to the fin's mapped mesh without distorted elements.
     """
 
-    name: str = spec()
+    name: str = spec(max_len=200)
     chord_start: float = spec(lo=0, hi=1)
     chord_end: float = spec(lo=0, hi=1)
     y_start: float = spec(lo=0, unit="m")
@@ -151,12 +174,13 @@ class Patch:
     def __post_init__(self) -> None:
         if not self.chord_start < self.chord_end:
             raise ValueError(
-                f"patch {self.name}: chord_start ({self.chord_start}) must be < "
+                f"patch {_label(self.name)}: chord_start ({self.chord_start}) must be < "
                 f"chord_end ({self.chord_end})"
             )
         if not self.y_start < self.y_end:
             raise ValueError(
-                f"patch {self.name}: y_start ({self.y_start}) must be < y_end ({self.y_end})"
+                f"patch {_label(self.name)}: y_start ({self.y_start}) must be < y_end "
+                f"({self.y_end})"
             )
 
 
@@ -164,7 +188,7 @@ class Patch:
 class Point:
     """A named planform point (metres) on the plate mid-surface."""
 
-    name: str = spec()
+    name: str = spec(max_len=200)
     x: float = spec(unit="m")
     y: float = spec(unit="m")
 
@@ -367,8 +391,8 @@ class TailConfig:
     material: Material = spec()
     mesh: Mesh = spec()
     piezo: Piezo = spec()
-    patches: tuple[Patch, ...] = spec()
-    sensors: tuple[Point, ...] = spec()
+    patches: tuple[Patch, ...] = spec(max_len=MAX_PATCHES)
+    sensors: tuple[Point, ...] = spec(max_len=MAX_PATCHES)
     monitor: Point = spec()
     damping: Damping = spec()
     modal: Modal = spec(Modal())
@@ -376,21 +400,22 @@ class TailConfig:
     buffet: Buffet = spec(Buffet())
     control: Control = spec(Control())
     simulation: Simulation = spec(Simulation())
-    description: str = spec("")
+    description: str = spec("", max_len=100000)
 
     def __post_init__(self) -> None:
         geo = self.geometry
         for i, patch in enumerate(self.patches):
             if patch.y_end > geo.span:
                 raise ConfigError(
-                    f"config: patches[{i}] ({patch.name}).y_end = {patch.y_end} lies "
+                    f"config: tail.patches[{i}] ({_label(patch.name)}).y_end = {patch.y_end} lies "
                     f"outside the planform; allowed: 0 <= y_start < y_end <= span "
                     f"= {geo.span} (m)"
                 )
         for i, j in _overlapping_pairs(self.patches):
             a, b = self.patches[i], self.patches[j]
             raise ConfigError(
-                f"config: patches[{i}] ({a.name}) and patches[{j}] ({b.name}) overlap "
+                f"config: tail.patches[{i}] ({_label(a.name)}) and patches[{j}] "
+                f"({_label(b.name)}) overlap "
                 f"or touch; allowed: disjoint patches with a gap between electrodes"
             )
         _unique_names("patches", [p.name for p in self.patches])
@@ -400,19 +425,27 @@ class TailConfig:
         ]:
             if not geo.contains(point.x, point.y):
                 raise ConfigError(
-                    f"config: {key} ({point.name}) at x = {point.x}, y = {point.y} lies "
+                    f"config: tail.{key} ({_label(point.name)}) at x = {point.x}, "
+                    f"y = {point.y} lies "
                     f"outside the planform; allowed: 0 <= y <= {geo.span} and "
                     f"x_le(y) <= x <= x_le(y) + chord(y) (m)"
                 )
         if not self.sensors:
-            raise ConfigError("config: sensors = [] is invalid; allowed: at least one point")
+            raise ConfigError("config: tail.sensors = [] is invalid; allowed: at least one point")
+
+
+def _label(name: str) -> str:
+    """A name as shown in messages: itself if short and printable, else its cut repr."""
+    return name if len(name) <= 40 and name.isprintable() else shown(name, 40)
 
 
 def _unique_names(key: str, names: list[str]) -> None:
     seen = set()
     for name in names:
         if name in seen:
-            raise ConfigError(f"config: {key}: name {name!r} is used twice; allowed: unique names")
+            raise ConfigError(
+                f"config: tail.{key}: name {shown(name)} is used twice; allowed: unique names"
+            )
         seen.add(name)
 
 
@@ -445,23 +478,210 @@ def parse_config(raw: Any) -> TailConfig:
     return build(TailConfig, raw, "tail")
 
 
-def load_config(path: str | os.PathLike | None = None) -> TailConfig:
-    """Load and validate a tail YAML file (default: the packaged ``config/tail_buffet.yaml``)."""
-    path = Path(path) if path is not None else default_config_path()
+#: Limits of a config file: bytes, nesting depth, aliases, nodes with aliases expanded, and the
+#: characters of one number. The packaged default has 1 alias-free document of ~10 KB, depth 5,
+#: ~400 nodes; the limits leave room for anchors/aliases of repeated matrices, not for a bomb.
+MAX_CONFIG_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_ALIASES = 200
+MAX_NODES = 200_000
+MAX_NUMBER_CHARS = 100
+
+
+class _LimitError(Exception):
+    """A config file exceeds one of the loader limits (message, 1-based line)."""
+
+    def __init__(self, message: str, line: int) -> None:
+        super().__init__(message)
+        self.line = line
+
+
+class _BoundedLoader(_Loader):
+    """:class:`_Loader` with bounded nesting, alias count, expanded size and number length.
+
+    PyYAML's composer recurses once per nesting level (a RecursionError deep down), shares the
+    node of every alias (so "billion laughs" composes in kilobytes but expands exponentially in
+    everything that walks the result) and its int constructor fails on numbers beyond Python's
+    int-to-str limit. Each is checked here before it can happen.
+    """
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise _LimitError(
+                    f"more than {MAX_ALIASES} aliases; allowed: at most {MAX_ALIASES}",
+                    event.start_mark.line + 1,
+                )
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise _LimitError(
+                f"nesting deeper than {MAX_DEPTH} levels; allowed: at most {MAX_DEPTH}",
+                event.start_mark.line + 1,
+            )
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_number(self, node: yaml.ScalarNode, constructor: Any) -> Any:
+        if len(node.value) > MAX_NUMBER_CHARS:
+            raise _LimitError(
+                f"a number of {len(node.value)} characters; allowed: at most {MAX_NUMBER_CHARS}",
+                node.start_mark.line + 1,
+            )
+        return constructor(self, node)
+
+
+_BoundedLoader.add_constructor(
+    "tag:yaml.org,2002:int",
+    lambda loader, node: loader.construct_number(node, yaml.SafeLoader.construct_yaml_int),
+)
+_BoundedLoader.add_constructor(
+    "tag:yaml.org,2002:float",
+    lambda loader, node: loader.construct_number(node, yaml.SafeLoader.construct_yaml_float),
+)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _expanded_size(root: yaml.Node) -> int:
+    """Nodes of the document with every alias expanded, counted without expanding (memoised).
+
+    Iterative (no recursion on deep documents); a recursive alias (``&a [*a]``, which PyYAML
+    composes into a cyclic node) raises :class:`_LimitError`.
+    """
+    sizes: dict[int, int] = {}
+    active: set[int] = set()  # the current root-to-node path
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, leaving = stack.pop()
+        key = id(node)
+        if leaving:
+            active.discard(key)
+            sizes[key] = 1 + sum(sizes[id(c)] for c in _children(node))
+            if sizes[key] > MAX_NODES:
+                return sizes[key]
+            continue
+        if key in sizes:
+            continue
+        active.add(key)
+        stack.append((node, True))
+        for child in _children(node):
+            if id(child) in active:
+                raise _LimitError(
+                    "an alias inside its own anchor (a recursive value); allowed: "
+                    "aliases of complete values",
+                    child.start_mark.line + 1,
+                )
+            if id(child) not in sizes:
+                stack.append((child, False))
+    return sizes[id(root)]
+
+
+def _decode(path: Path, data: bytes) -> str:
+    """UTF-8 text (UTF-16 and UTF-32 with a byte-order mark, as YAML allows), strictly."""
+    boms = [
+        (codecs.BOM_UTF32_LE, "utf-32"),
+        (codecs.BOM_UTF32_BE, "utf-32"),
+        (codecs.BOM_UTF8, "utf-8-sig"),
+        (codecs.BOM_UTF16_LE, "utf-16"),
+        (codecs.BOM_UTF16_BE, "utf-16"),
+    ]
+    encoding = next((enc for bom, enc in boms if data.startswith(bom)), "utf-8")
     try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f"config: cannot read {path}: {err.strerror}") from err
+        return data.decode(encoding)
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"config: {path} is not {encoding.split('-sig')[0].upper()} text (invalid bytes "
+            f"at offset {err.start}); allowed: a UTF-8 YAML file (UTF-16/32 with a BOM)"
+        ) from None
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """One line: where and what of a YAML error (PyYAML's own text spans several lines)."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err)
+    context = getattr(err, "context", None)
+    text = " ".join(f"{context + ': ' if context else ''}{problem}".split())
+    if len(text) > 160:
+        text = text[:157] + "..."
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return where + text
+
+
+def read_yaml(path: Path) -> Any:
+    """The parsed YAML of ``path``, every failure a one-line ConfigError naming the file.
+
+    Bounded in size (:data:`MAX_CONFIG_BYTES`, regular files only), nesting, aliases, expanded
+    size and number length (see :class:`_BoundedLoader`).
+    """
+    data = read_bounded(path, MAX_CONFIG_BYTES, lambda m: ConfigError(f"config: {m}"), "file")
+    text = _decode(path, data)
+    loader = None
     try:
-        raw = yaml.load(text, Loader=_Loader)
+        loader = _BoundedLoader(text)  # the reader refuses control characters here already
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        size = _expanded_size(node)
+        if size > MAX_NODES:
+            raise _LimitError(
+                f"more than {MAX_NODES} values with its aliases expanded (an alias bomb?); "
+                f"allowed: at most {MAX_NODES}",
+                node.start_mark.line + 1,
+            )
+        return loader.construct_document(node)
+    except _LimitError as err:
+        raise ConfigError(f"config: {path}, line {err.line}: {err}") from None
     except yaml.YAMLError as err:
-        raise ConfigError(f"config: {path} is not valid YAML: {err}") from err
-    config = parse_config(raw)
+        raise ConfigError(f"config: {path} is not valid YAML ({_yaml_problem(err)})") from None
+    except (ValueError, TypeError, OverflowError, RecursionError) as err:
+        # e.g. a timestamp such as 2001-02-30 that PyYAML resolves but datetime refuses
+        text = " ".join(str(err).split())[:120]
+        raise ConfigError(
+            f"config: {path} has a value YAML cannot construct ({type(err).__name__}: {text})"
+        ) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+def load_config(path: str | os.PathLike | None = None) -> TailConfig:
+    """Load and validate a tail YAML file (default: the packaged ``config/tail_buffet.yaml``).
+
+    Every failure is one :class:`ConfigError` line naming the file (and the key, if the YAML
+    parsed), e.g. ``config: tail.material.nu = 0.6 is invalid; allowed: -1 < value < 0.5 (in
+    FILE)``.
+    """
+    path = Path(path) if path is not None else default_config_path()
+    raw = read_yaml(path)
+    try:
+        config = parse_config(raw)
+    except ConfigError as err:
+        raise ConfigError(f"{err} (in {path})") from None
     b = config.buffet
     if b.file is not None and not Path(b.file).is_absolute():  # relative to the YAML file
-        config = dataclasses.replace(
-            config, buffet=dataclasses.replace(b, file=str((path.parent / b.file).resolve()))
-        )
+        try:
+            resolved = str((path.parent / b.file).resolve())
+        except (OSError, RuntimeError, ValueError) as err:  # a symlink loop, a NUL
+            raise ConfigError(
+                f"config: tail.buffet.file = {shown(b.file)} is invalid; allowed: a path "
+                f"that resolves ({type(err).__name__}) (in {path})"
+            ) from None
+        config = dataclasses.replace(config, buffet=dataclasses.replace(b, file=resolved))
     return config
 
 

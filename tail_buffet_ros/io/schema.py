@@ -15,6 +15,13 @@ import typing
 from typing import Any, Mapping
 
 from ..exceptions import ConfigError
+from .bounded_load import shown
+
+#: Longest string value (characters) and longest list (items) a field takes unless it says.
+MAX_STRING = 4096
+MAX_ITEMS = 10000
+#: Longest cross-field message passed on from a ``__post_init__`` (characters).
+MAX_MESSAGE = 300
 
 
 def spec(
@@ -26,8 +33,13 @@ def spec(
     hi_open: bool = False,
     choices: tuple | None = None,
     unit: str = "",
+    max_len: int | None = None,
 ) -> Any:
-    """A validated dataclass field: optional default, numeric range or set of choices."""
+    """A validated dataclass field: optional default, numeric range or set of choices.
+
+    ``max_len`` bounds a string's characters or a variable-length list's items (defaults
+    :data:`MAX_STRING`, :data:`MAX_ITEMS`).
+    """
     meta = {
         "lo": lo,
         "hi": hi,
@@ -35,6 +47,7 @@ def spec(
         "hi_open": hi_open,
         "choices": choices,
         "unit": unit,
+        "max_len": max_len,
     }
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
@@ -59,17 +72,17 @@ def describe_range(meta: Mapping[str, Any]) -> str:
 
 
 def fail(path: str, value: Any, allowed: str) -> typing.NoReturn:
-    """Raise the one error format used for every config problem."""
-    raise ConfigError(f"config: {path} = {value!r} is invalid; allowed: {allowed}")
+    """Raise the one error format used for every config problem (the value cut to 80 chars)."""
+    raise ConfigError(f"config: {path} = {shown(value)} is invalid; allowed: {allowed}")
 
 
-def _check_range(path: str, value: float, meta: Mapping[str, Any], shown: Any) -> None:
+def _check_range(path: str, value: float, meta: Mapping[str, Any], given: Any) -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
     bad = (lo is not None and (value < lo or (meta["lo_open"] and value == lo))) or (
         hi is not None and (value > hi or (meta["hi_open"] and value == hi))
     )
     if bad:
-        fail(path, shown, describe_range(meta))
+        fail(path, given, describe_range(meta))
 
 
 def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
@@ -86,6 +99,9 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
         if not isinstance(value, (list, tuple)):
             fail(path, value, "a list")
         if len(args) == 2 and args[1] is Ellipsis:
+            most = meta.get("max_len") or MAX_ITEMS
+            if len(value) > most:
+                fail(path, value, f"a list of at most {most} items")
             return tuple(_convert(f"{path}[{i}]", v, args[0], meta) for i, v in enumerate(value))
         if len(value) != len(args):
             fail(path, value, f"a list of {len(args)} values")
@@ -95,7 +111,10 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail(path, value, "a number" + (f", {describe_range(meta)}" if meta else ""))
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an int beyond the float range
+            fail(path, value, "a finite number")
         if not math.isfinite(number):
             fail(path, value, "a finite number")
         _check_range(path, number, meta, value)
@@ -119,6 +138,11 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
             )
         if meta.get("choices") and value not in meta["choices"]:
             fail(path, value, describe_range(meta))
+        most = meta.get("max_len") or MAX_STRING
+        if len(value) > most:
+            fail(path, value, f"a string of at most {most} characters")
+        if "\x00" in value:
+            fail(path, value, "a string without NUL characters")
         return value
     raise TypeError(f"schema type {hint!r} at {path} is not supported")
 
@@ -131,10 +155,12 @@ def build(cls: type, raw: Any, path: str) -> Any:
         )
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(raw) - set(known))
+    unknown = sorted(set(raw) - set(known), key=repr)  # keys may be of mixed types
     if unknown:
+        key = unknown[0] if isinstance(unknown[0], str) else shown(unknown[0])
+        key = key if len(key) <= 80 else shown(key)
         raise ConfigError(
-            f"config: unknown key {path}.{unknown[0]}; allowed keys in {path}: {', '.join(known)}"
+            f"config: unknown key {path}.{key}; allowed keys in {path}: {', '.join(known)}"
         )
     kwargs = {}
     for name, fld in known.items():
@@ -154,4 +180,7 @@ def build(cls: type, raw: Any, path: str) -> Any:
     except (
         ValueError
     ) as err:  # cross-field checks in __post_init__ raise ValueError with a message
-        raise ConfigError(f"config: {path}: {err}") from err
+        text = " ".join(str(err).split())
+        if len(text) > MAX_MESSAGE:
+            text = text[: MAX_MESSAGE - 3] + "..."
+        raise ConfigError(f"config: {path}: {text}") from err

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..io import cache
 from ..io.config import TailConfig
+from ..io.resources import check_aero_memory
 from ..structure.modal import ModalModel, Structure
 from .aeroelastic import AeroelasticSystem, aeroelastic_state_space
 from .gaf import GAFTable, aero_cache_key, gaf_table
@@ -75,6 +76,7 @@ def build_aero_model(
     config: TailConfig, n_modes: int | None = None, use_cache: bool = True
 ) -> AeroModel:
     """Structure, GAFs and the configured fit for ``n_modes`` (default ``modal.n_modes``)."""
+    check_aero_memory(config)  # refuse a panel grid too big for this machine, before anything
     structure = Structure.from_config(config, use_cache=use_cache)
     n = n_modes or config.modal.n_modes
     modal = structure.modal_model(n)

@@ -21,6 +21,7 @@ from scipy.sparse.linalg import LinearOperator, eigsh, splu
 from .. import __version__
 from ..io import cache
 from ..io.config import TailConfig, section_hash
+from ..io.resources import check_fe_memory
 from .assembly import assemble
 from .electrodes import ElectrodeSystem, build_electrode_system
 from .mesh import build_mesh, patch_corners, polygon_area
@@ -150,6 +151,7 @@ def _open_circuit(
 
 def solve_fe_model(config: TailConfig, n_open: int | None = None) -> FEModel:
     """Build the FE model of ``config`` from scratch (see the module docstring)."""
+    check_fe_memory(config)  # refuse a mesh too big for this machine before allocating it
     t0 = time.perf_counter()
     tm = build_mesh(config)
     mats = assemble(config, tm)

@@ -9,23 +9,45 @@ Two equivalent formats (two-sided PSD in angular frequency, N^2 s/rad, so that a
     points  (N, 2) or (N, 3) key-point coordinates on the planform (m)
     areas   (N,)             optional tributary areas (m^2), for reference
 
-``.csv`` (comma separated, ``#`` comments) with tagged rows
+``.csv`` (comma separated, ``#`` comments, UTF-8) with tagged rows
     point,i,x,y              one per key point, i = 0 .. N-1
     psd,omega,i,j,re,im      one per frequency and matrix entry (all N x N entries)
+A row repeated with the same values is accepted (read once); a repeated point or psd entry with
+other values is an error naming both lines.
+
+Reading refuses, in one line naming the file and the array or row: non-regular files (FIFO,
+device, directory), files over 256 MiB (.csv: 64 MiB), truncated or foreign archives, arrays
+over 1 GiB or not numeric (no pickles), complex or non-finite omega/points/areas, areas that are
+not (N,) and > 0, an S_FF that is zero at every frequency, not Hermitian or not non-negative
+definite.
 """
 
 from __future__ import annotations
 
+import io
+import math
+import struct
+import zipfile
+import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..buffet.spectra import CrossSpectrum
 from ..exceptions import DataFileError
+from .bounded_load import read_bounded, shown
 
 #: Relative tolerances of the Hermitian and non-negative-definite checks.
 HERMITIAN_TOL = 1e-8
 DEFINITE_TOL = 1e-8
+#: Largest measured file (bytes: ``.npz``, ``.csv``, whose rows cost ~250 bytes each to parse)
+#: and largest array inside a ``.npz`` once loaded (bytes).
+MAX_FILE_BYTES = 256 << 20
+MAX_CSV_BYTES = 64 << 20
+MAX_ARRAY_BYTES = 1 << 30
+#: The arrays of the ``.npz`` format (others are ignored, never loaded).
+ARRAYS = ("omega", "S_FF", "points", "areas")
 
 
 def write_cross_spectrum(path: Path, spectrum: CrossSpectrum) -> Path:
@@ -52,79 +74,170 @@ def write_cross_spectrum(path: Path, spectrum: CrossSpectrum) -> Path:
     return path
 
 
-def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    points, psd = {}, []
-    for line_no, line in enumerate(path.read_text().splitlines(), 1):
+def _fail(path: Path, message: str) -> DataFileError:
+    return DataFileError(f"buffet file {path}: {message}")
+
+
+def _npy_header(member: Any) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype of one ``.npy`` member, read from its header without loading the data."""
+    version = np.lib.format.read_magic(member)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+    else:
+        raise ValueError(f"npy format version {version}; allowed: 1.0, 2.0")
+    return shape, dtype
+
+
+def _read_npz(path: Path, data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of a ``.npz`` held in ``data``, headers checked before any array is loaded."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            headers = {}
+            for name in archive.namelist():
+                if not name.endswith(".npy"):
+                    raise ValueError(f"member {name!r} is not an .npy array")
+                with archive.open(name) as member:
+                    headers[name[:-4]] = _npy_header(member)
+        missing = {"omega", "S_FF", "points"} - set(headers)
+        if missing:
+            raise _fail(
+                path,
+                f"missing arrays {sorted(missing)}; allowed: omega, S_FF, points[, areas]",
+            )
+        for name, (shape, dtype) in headers.items():
+            if name not in ARRAYS:
+                continue
+            if dtype.hasobject or dtype.kind not in "iufc":
+                raise _fail(path, f"{name} has dtype {dtype}; allowed: a numeric array")
+            size = math.prod(shape) * dtype.itemsize
+            if size > MAX_ARRAY_BYTES:
+                raise _fail(
+                    path,
+                    f"{name} of shape {shape} needs {size} bytes; allowed: at most "
+                    f"{MAX_ARRAY_BYTES}",
+                )
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            return {name: npz[name] for name in ARRAYS if name in headers}
+    except DataFileError:
+        raise
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        KeyError,
+        TypeError,
+        NotImplementedError,
+        zipfile.BadZipFile,
+        zlib.error,
+        struct.error,
+    ) as err:  # a truncated, empty or foreign archive, a corrupt member
+        text = " ".join(str(err).split())
+        text = text if len(text) <= 120 else text[:117] + "..."
+        raise DataFileError(
+            f"buffet file {path} is not a readable .npz ({type(err).__name__}: {text})"
+        ) from None
+
+
+def _read_csv(path: Path, data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise _fail(path, f"invalid UTF-8 at byte {err.start}; allowed: UTF-8 text") from None
+    points: dict[int, tuple[float, float]] = {}
+    entries: dict[tuple[float, int, int], complex] = {}
+    first_line: dict[tuple, int] = {}
+    for line_no, line in enumerate(text.splitlines(), 1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
         fields = line.split(",")
         try:
             if fields[0] == "point" and len(fields) == 4:
-                points[int(fields[1])] = (float(fields[2]), float(fields[3]))
+                key, value = ("point", int(fields[1])), (float(fields[2]), float(fields[3]))
             elif fields[0] == "psd" and len(fields) == 6:
-                psd.append(
-                    (
-                        float(fields[1]),
-                        int(fields[2]),
-                        int(fields[3]),
-                        float(fields[4]),
-                        float(fields[5]),
-                    )
-                )
+                key = ("psd", float(fields[1]), int(fields[2]), int(fields[3]))
+                value = (float(fields[4]), float(fields[5]))
             else:
                 raise ValueError("unknown row")
+            if not all(math.isfinite(v) for v in value + key[1:]):
+                raise ValueError("a value is NaN or infinite")
         except ValueError as err:
-            raise DataFileError(
-                f"buffet file {path}, line {line_no}: {line!r} is not a 'point,i,x,y' "
-                f"or 'psd,omega,i,j,re,im' row ({err})"
+            reason = " ".join(str(err).split())[:80]
+            raise _fail(
+                path,
+                f"line {line_no}: {shown(line)} is not a 'point,i,x,y' or "
+                f"'psd,omega,i,j,re,im' row of finite numbers ({reason})",
             ) from None
+        # A repeated row must repeat the same values: identical duplicates (e.g. files joined
+        # with their point rows twice) are accepted, conflicting ones refused.
+        if key in first_line:
+            old = points[key[1]] if key[0] == "point" else entries[key[1:]]
+            old = old if key[0] == "point" else (old.real, old.imag)
+            if old != value:
+                raise _fail(
+                    path,
+                    f"line {line_no}: {shown(line)} conflicts with line {first_line[key]} "
+                    f"(same {'point' if key[0] == 'point' else 'omega, i, j'}, other values); "
+                    f"allowed: one value per entry",
+                )
+            continue
+        first_line[key] = line_no
+        if key[0] == "point":
+            points[key[1]] = value
+        else:
+            entries[key[1:]] = complex(*value)
     N = len(points)
     if sorted(points) != list(range(N)) or N == 0:
-        raise DataFileError(f"buffet file {path}: point rows must number the key points 0 .. N-1")
-    omega = np.unique([r[0] for r in psd])
-    S = np.full((len(omega), N, N), np.nan + 0j)
+        raise _fail(path, "point rows must number the key points 0 .. N-1")
+    omega = np.unique([w for w, _, _ in entries])
+    bad = next(((i, j) for _, i, j in entries if not (0 <= i < N and 0 <= j < N)), None)
+    if bad is not None:
+        raise _fail(path, f"psd entry {bad} outside 0 .. {N - 1}")
+    if omega.size == 0 or len(entries) != omega.size * N * N:  # checked before allocating
+        raise _fail(path, "the psd rows do not give every entry at every frequency")
+    S = np.empty((len(omega), N, N), dtype=complex)
     index = {w: k for k, w in enumerate(omega)}
-    for w, i, j, re, im in psd:
-        if not (0 <= i < N and 0 <= j < N):
-            raise DataFileError(f"buffet file {path}: psd entry ({i}, {j}) outside 0 .. {N - 1}")
-        S[index[w], i, j] = re + 1j * im
-    if np.isnan(S).any():
-        raise DataFileError(
-            f"buffet file {path}: the psd rows do not give every entry at every frequency"
-        )
+    for (w, i, j), v in entries.items():
+        S[index[w], i, j] = v
     return omega, S, np.array([points[i] for i in range(N)])
 
 
+def _real_array(path: Path, name: str, value: Any) -> np.ndarray:
+    """``value`` as a float array; complex (even with zero imaginary parts) or text refused."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise _fail(path, f"{name} has dtype {arr.dtype}; allowed: real numbers")
+    return arr.astype(float)
+
+
 def read_cross_spectrum(path: str | Path) -> CrossSpectrum:
-    """Read and validate a cross-PSD file (module docstring); errors name the file and field."""
+    """Read and validate a cross-PSD file (module docstring); errors name the file and field.
+
+    Regular files of at most :data:`MAX_FILE_BYTES` only; ``.npz`` arrays are loaded without
+    pickles and only after their headers (dtype, shape) passed.
+    """
     path = Path(path)
-    if not path.is_file():
-        raise DataFileError(f"buffet file {path} does not exist")
+    if path.suffix not in (".npz", ".csv"):
+        raise _fail(path, f"suffix {path.suffix!r}; allowed: .npz, .csv")
+    limit = MAX_FILE_BYTES if path.suffix == ".npz" else MAX_CSV_BYTES
+    data = read_bounded(path, limit, DataFileError, "buffet file")
     areas = None
     if path.suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                missing = {"omega", "S_FF", "points"} - set(data.files)
-                if missing:
-                    raise DataFileError(
-                        f"buffet file {path}: missing arrays {sorted(missing)}; "
-                        f"allowed: omega, S_FF, points[, areas]"
-                    )
-                omega, S, points = data["omega"], data["S_FF"], data["points"]
-                areas = data["areas"] if "areas" in data.files else None
-        except (OSError, ValueError) as err:
-            raise DataFileError(f"buffet file {path} is not a readable .npz ({err})") from err
-    elif path.suffix == ".csv":
-        omega, S, points = _read_csv(path)
+        arrays = _read_npz(path, data)
+        omega, S, points = arrays["omega"], arrays["S_FF"], arrays["points"]
+        areas = arrays.get("areas")
     else:
-        raise DataFileError(f"buffet file {path}: suffix {path.suffix!r}; allowed: .npz, .csv")
+        omega, S, points = _read_csv(path, data)
+    if np.asarray(S).dtype.kind not in "iufc":
+        raise _fail(path, f"S_FF has dtype {np.asarray(S).dtype}; allowed: complex numbers")
     return validate_cross_spectrum(
         path,
-        np.asarray(omega, dtype=float),
+        _real_array(path, "omega", omega),
         np.asarray(S, dtype=complex),
-        np.asarray(points, dtype=float),
-        areas,
+        _real_array(path, "points", points),
+        None if areas is None else _real_array(path, "areas", areas),
     )
 
 
@@ -137,10 +250,24 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
             f"buffet file {path}: omega must be finite, > 0 and strictly increasing (rad/s)"
         )
     N = points.shape[0] if points.ndim == 2 else -1
-    if points.ndim != 2 or points.shape[1] not in (2, 3):
+    if points.ndim != 2 or points.shape[1] not in (2, 3) or N == 0:
         raise DataFileError(
-            f"buffet file {path}: points must be (N, 2) or (N, 3); got {points.shape}"
+            f"buffet file {path}: points must be (N, 2) or (N, 3) with N >= 1; got {points.shape}"
         )
+    if not np.all(np.isfinite(points)):
+        raise DataFileError(f"buffet file {path}: points has NaN or infinite entries")
+    if areas is not None:
+        if areas.shape != (N,):
+            raise DataFileError(
+                f"buffet file {path}: areas must be (N,) = ({N},), one per point; got "
+                f"{areas.shape}"
+            )
+        if not np.all(np.isfinite(areas)) or np.any(areas <= 0):
+            k = int(np.flatnonzero(~(np.isfinite(areas) & (areas > 0)))[0])
+            raise DataFileError(
+                f"buffet file {path}: areas[{k}] = {areas[k]:g} is invalid; allowed: finite, "
+                f"> 0 (m^2)"
+            )
     if S.shape != (omega.size, N, N):
         raise DataFileError(
             f"buffet file {path}: S_FF must be (n_omega, N, N) = "
@@ -149,6 +276,10 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
     if not np.all(np.isfinite(S)):
         raise DataFileError(f"buffet file {path}: S_FF has NaN or infinite entries")
     scale = np.max(np.abs(S), axis=(1, 2))
+    if not np.any(scale > 0):
+        raise DataFileError(
+            f"buffet file {path}: S_FF is zero at every frequency; allowed: a non-zero spectrum"
+        )
     asym = np.max(np.abs(S - np.conj(np.swapaxes(S, 1, 2))), axis=(1, 2))
     bad = np.flatnonzero(asym > HERMITIAN_TOL * np.maximum(scale, 1e-300))
     if bad.size:

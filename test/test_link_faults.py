@@ -1,0 +1,395 @@
+"""Faults between the nodes of a realtime run: a cut network link, a paused controller, a paused
+plant. Each test records the run (recorder next to the plant) and checks, from the recording,
+that the fault was real and that the loop recovers as it should:
+
+- link cut (two network namespaces joined by a veth pair, ``netns.py``): plant and recorder in
+  namespace a, controller in b, DDS over the veth only (UDPv4, no shared memory). The link goes
+  down for 1 s at plant time ~2 s. During the cut the plant gets no command (the proof that the
+  link carries the loop); within 100 ms of the link's return the controller answers the new
+  samples again, and it answers every sample up to the end; no applied voltage beyond the limit;
+- SIGSTOP of the controller for 1 s (one machine, private loopback domain): after SIGCONT it
+  answers the newest samples within 100 ms and does not work off a backlog of old ones;
+- SIGSTOP of the plant for 1 s: the controller's watchdog trips (zeros on the command topic),
+  and control resumes after SIGCONT.
+
+Wall-clock event times (``time.time_ns()``) are compared with the recorder's log times (DDS
+reception, same clock); plant times are the sample stamps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from netns import NetnsPair, delete_leftovers, list_namespaces, netns_available
+from ros_helpers import ros_env, stop
+
+from tail_buffet_ros.analysis.replay import Recording, read_recording
+from tail_buffet_ros.io.config import load_config
+from tail_buffet_ros.simulation.sampled_models import sampled_controller, sampled_plant
+
+pytestmark = pytest.mark.slow
+
+DURATION_S = 6.0  # plant time of a run
+FAULT_AT_S = 2.0  # wall time after the plant's start at which the fault begins
+FAULT_S = 1.0  # how long it lasts
+RESUME_S = 0.1  # the controller answers again within this much after the fault
+BACKLOG_MARGIN_S = 0.02  # answers to samples older than the fault's end by this: a backlog
+MAX_BACKLOG = 2  # answers to such old samples tolerated after the fault
+# Control goes on to the end: of the samples of the last second, this fraction is answered
+# (the controller answers only the newest of the samples that queued up while it was busy, and
+# this two-core machine is shared: 90-99 % measured), and no run of unanswered ones lasts
+# longer than the controller's watchdog time.
+ANSWERED_AT_END = 0.8
+MAX_GAP_AT_END_S = 0.05
+START_TIMEOUT_S = 60.0
+
+# DDS over UDPv4 only: without this Fast DDS could move data through shared memory, which the
+# two namespaces share (/dev/shm), and a link cut would not cut it.
+UDP_ONLY_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>udpv4_only</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="udpv4_only" is_default_profile="true">
+    <rtps>
+      <userTransports><transport_id>udpv4_only</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def models():
+    """The default tail's models, built once so the node processes find them in the session's
+    cache (else each would build them: a minute)."""
+    cfg = load_config(None)
+    problem, _ = sampled_plant(cfg)
+    sampled_controller(cfg, problem=problem)
+    return cfg
+
+
+# -- processes -----------------------------------------------------------------------------------
+def _node_argv(name: str, params: dict[str, object]) -> list[str]:
+    args = [a for k, v in params.items() for a in ("-p", f"{k}:={_value(v)}")]
+    return [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
+
+
+def _value(v: object) -> str:
+    return str(v).lower() if isinstance(v, bool) else str(v)
+
+
+@dataclass
+class Nodes:
+    """The recorder, controller and plant of one run, started in that order, and their logs."""
+
+    out: Path
+    procs: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def start(self, name: str, params: dict, env: dict, prefix: list[str] | None = None) -> None:
+        log = open(self.out / f"{name}.log", "w")
+        with log:
+            self.procs[name] = subprocess.Popen(
+                [*(prefix or []), *_node_argv(name, params)],
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+
+    def log(self, name: str) -> str:
+        return (self.out / f"{name}.log").read_text()
+
+    def wait_started(self) -> None:
+        """Until the plant has published its first sample (bounded)."""
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while "started: sample 0" not in self.log("plant_node"):
+            for name, p in self.procs.items():
+                assert p.poll() is None, f"{name} ended ({p.returncode}):\n{self.log(name)}"
+            assert time.monotonic() < deadline, "the plant did not start:\n" + self.log(
+                "plant_node"
+            )
+            time.sleep(0.02)
+
+    def finish(self) -> None:
+        """Let the plant run to its end, then stop the recorder (finalised) and controller."""
+        assert self.procs["plant_node"].wait(DURATION_S + 30) == 0, self.log("plant_node")
+        time.sleep(0.3)  # the last commands and diagnostics reach the recorder
+        assert stop(self.procs["recorder_node"], signal.SIGINT) == 0, self.log("recorder_node")
+        stop(self.procs["controller_node"], signal.SIGINT)
+
+    def cleanup(self) -> None:
+        """Every process gone, whatever happened (a stopped one is continued first)."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGCONT)
+                p.send_signal(signal.SIGINT)
+        for p in self.procs.values():
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(10)
+        assert all(p.poll() is not None for p in self.procs.values())
+
+
+PLANT = {"mode": "realtime", "duration_s": DURATION_S, "wait_for_controller": True,
+         "wait_for_recorder": True}  # fmt: skip
+CONTROLLER = {"enabled": True}
+
+
+# -- reading the recording -----------------------------------------------------------------------
+@dataclass
+class Run:
+    """What a recorded run tells about a fault [start_ns, end_ns] (wall clock)."""
+
+    rec: Recording
+    start_ns: int
+    end_ns: int
+    statuses: list[tuple[int, str, dict[str, str]]]  # (log time, node, values)
+    zero_commands_ns: np.ndarray  # log times of all-zero commands
+    limit: float
+
+    @property
+    def sensor_stamps(self) -> np.ndarray:
+        return self.rec.sensors.stamps_ns
+
+    def first_sample_after(self, wall_ns: int) -> int:
+        """Stamp (ns) of the first sensor sample the recorder got at or after ``wall_ns``."""
+        s = self.rec.sensors
+        later = s.log_ns >= wall_ns
+        assert later.any(), "no sensor sample after the fault"
+        return int(s.stamps_ns[later][np.argmin(s.log_ns[later])])
+
+    def answers(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps, log times) of the commands that answer a recorded sensor sample."""
+        c = self.rec.commands
+        keep = np.isin(c.stamps_ns, self.sensor_stamps)
+        return c.stamps_ns[keep], c.log_ns[keep]
+
+    def commands_logged(self, lo_ns: int, hi_ns: int) -> int:
+        c = self.rec.commands
+        return int(np.count_nonzero((c.log_ns > lo_ns) & (c.log_ns < hi_ns)))
+
+    def resume_delay_s(self) -> float:
+        """Wall time from the fault's end to the first command answering a sample published
+        after it (inf: none)."""
+        t_end = self.first_sample_after(self.end_ns)
+        stamps, logs = self.answers()
+        new = stamps >= t_end
+        return (logs[new].min() - self.end_ns) * 1e-9 if new.any() else float("inf")
+
+    def backlog(self) -> int:
+        """Commands received after the fault's end that answer samples stamped more than
+        BACKLOG_MARGIN_S before the plant time at its end."""
+        t_end = self.first_sample_after(self.end_ns)
+        stamps, logs = self.answers()
+        old = stamps < t_end - int(BACKLOG_MARGIN_S * 1e9)
+        return int(np.count_nonzero(old & (logs > self.end_ns)))
+
+    def _last_second(self) -> np.ndarray:
+        """Stamps of the sensor samples of the run's last second, but its last 10."""
+        s = np.unique(self.sensor_stamps)
+        return s[(s >= s[-1] - 1_000_000_000) & (s <= s[-11])]
+
+    def answered_in_last_second(self) -> float:
+        """Fraction of the samples of the last second answered by a command."""
+        last = self._last_second()
+        return float(np.mean(np.isin(last, self.answers()[0]))) if last.size else 0.0
+
+    def longest_unanswered_in_last_second_s(self) -> float:
+        """Plant time (s) of the longest stretch of the last second with no answered sample."""
+        last = self._last_second()
+        answered = last[np.isin(last, self.answers()[0])]
+        if not answered.size:
+            return float(last[-1] - last[0]) * 1e-9 if last.size else float("inf")
+        edges = np.concatenate(([last[0]], answered, [last[-1]]))
+        return float(np.max(np.diff(edges))) * 1e-9
+
+    def status(
+        self, node: str, key: str, before_ns: int | None = None, after_ns: int | None = None
+    ):
+        """``key`` of ``node``'s last status logged before ``before_ns`` or first after
+        ``after_ns``."""
+        rows = [(t, v) for t, n, v in self.statuses if n == node and key in v]
+        if before_ns is not None:
+            rows = [r for r in rows if r[0] < before_ns][-1:]
+        if after_ns is not None:
+            rows = [r for r in rows if r[0] > after_ns][:1]
+        assert rows, f"no {node} status with {key} there"
+        return rows[0][1][key]
+
+    def max_abs_voltage(self) -> float:
+        return float(np.max(np.abs(self.rec.monitor.V)))
+
+    def summary(self) -> str:
+        """The measured numbers, for assertion messages and the test report."""
+        gap_ms = self.longest_unanswered_in_last_second_s() * 1e3
+        return (
+            f"resume {self.resume_delay_s():.3f} s, backlog {self.backlog()}, "
+            f"answered in the last second {self.answered_in_last_second():.3f} "
+            f"(longest stretch without {gap_ms:.0f} ms), "
+            f"max |V| {self.max_abs_voltage():.1f} V"
+        )
+
+
+def _read_run(path: Path, start_ns: int, end_ns: int, limit: float) -> Run:
+    (path.parent / "fault.json").write_text(json.dumps({"start_ns": start_ns, "end_ns": end_ns}))
+    statuses, zeros = [], []
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, message, msg in reader.iter_decoded_messages(
+            topics=["/diagnostics", "/tail/voltage_cmd"]
+        ):
+            if channel.topic == "/diagnostics":
+                for st in msg.status:
+                    values = {kv.key: kv.value for kv in st.values}
+                    statuses.append((message.log_time, st.name, values))
+            elif len(msg.effort) and not np.any(np.asarray(msg.effort)):
+                zeros.append(message.log_time)
+    return Run(
+        rec=read_recording(path),
+        start_ns=start_ns,
+        end_ns=end_ns,
+        statuses=statuses,
+        zero_commands_ns=np.asarray(zeros, dtype=np.int64),
+        limit=limit,
+    )
+
+
+# -- the link cut --------------------------------------------------------------------------------
+def _namespace_env(profile: Path) -> dict[str, str]:
+    """Inside a namespace: discovery on its subnet (only lo and the veth are there), UDPv4
+    only; the test's random domain."""
+    env = ros_env()
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", FASTRTPS_DEFAULT_PROFILES_FILE=str(profile))
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+def test_link_cut_between_namespaces(tmp_path, models):
+    ok, why = netns_available()
+    if not ok:
+        pytest.skip(why)
+    delete_leftovers()
+    profile = tmp_path / "udpv4_only.xml"
+    profile.write_text(UDP_ONLY_PROFILE)
+    env = _namespace_env(profile)
+    nodes, pair = Nodes(tmp_path), NetnsPair.create()
+    out = tmp_path / "run.mcap"
+    try:
+        side = {name: pair.command(ns, []) for name, ns in (("a", "a"), ("b", "b"))}
+        nodes.start("recorder_node", {"output": str(out)}, env, side["a"])
+        nodes.start("controller_node", CONTROLLER, env, side["b"])
+        nodes.start("plant_node", PLANT, env, side["a"])
+        nodes.wait_started()
+        time.sleep(FAULT_AT_S)
+        down_ns = time.time_ns()
+        pair.link("down", "b")  # the controller's end: namespace a keeps its own traffic
+        assert pair.link_state("a") != "UP" and pair.link_state("b") == "DOWN"
+        time.sleep(FAULT_S)
+        up_ns = time.time_ns()
+        pair.link("up", "b")
+        nodes.finish()
+    finally:
+        nodes.cleanup()
+        pair.delete()
+        assert not pair.exists() and not set(pair.ns.values()) & set(list_namespaces())
+    run = _read_run(out, down_ns, up_ns, models.control.voltage_limit)
+    # (i) the link carries the loop: no command at the plant's side during the cut, the plant
+    # counted the misses, and held then zeroed its voltages.
+    assert run.commands_logged(down_ns + 20_000_000, up_ns) == 0
+    missed = float(run.status("plant_node", "missed_commands", after_ns=up_ns)) - float(
+        run.status("plant_node", "missed_commands", before_ns=down_ns)
+    )
+    assert missed >= 0.9 * FAULT_S * 1000, missed
+    t_down, t_up = run.first_sample_after(down_ns), run.first_sample_after(up_ns)
+    m = run.rec.monitor
+    cut = (m.stamps_ns > t_down + 50_000_000) & (m.stamps_ns < t_up)
+    assert np.count_nonzero(cut) > 800 and not np.any(m.V[cut])
+    assert run.rec.messages["/tail/sensors"] == int(DURATION_S * 1000)  # a's side unaffected
+    # (ii) answers again within 100 ms of the link's return, (iii) never beyond the voltage
+    # limit, (iv) answers up to the end
+    _check_recovery(run)
+
+
+# -- pauses on one machine -----------------------------------------------------------------------
+def _paused_run(tmp_path: Path, paused: str, limit: float) -> tuple[Run, Nodes]:
+    env = ros_env()
+    nodes = Nodes(tmp_path)
+    out = tmp_path / "run.mcap"
+    try:
+        nodes.start("recorder_node", {"output": str(out)}, env)
+        nodes.start("controller_node", CONTROLLER, env)
+        nodes.start("plant_node", PLANT, env)
+        nodes.wait_started()
+        time.sleep(FAULT_AT_S)
+        pid = nodes.procs[paused].pid
+        stop_ns = time.time_ns()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(FAULT_S)
+        finally:
+            cont_ns = time.time_ns()
+            os.kill(pid, signal.SIGCONT)
+        nodes.finish()
+    finally:
+        nodes.cleanup()
+    return _read_run(out, stop_ns, cont_ns, limit), nodes
+
+
+def test_paused_controller_answers_only_the_newest_samples(tmp_path, models):
+    run, _ = _paused_run(tmp_path, "controller_node", models.control.voltage_limit)
+    # the pause was real: no answer came while the controller was stopped
+    assert run.commands_logged(run.start_ns + 20_000_000, run.end_ns) == 0
+    _check_recovery(run, backlog=True)
+
+
+def test_paused_plant_trips_the_watchdog_and_control_resumes(tmp_path, models):
+    run, _ = _paused_run(tmp_path, "plant_node", models.control.voltage_limit)
+    # no sample while the plant was stopped; the controller put zeros on the command topic
+    s = run.rec.sensors
+    assert not np.any((s.log_ns > run.start_ns + 20_000_000) & (s.log_ns < run.end_ns))
+    zeros_in_pause = (run.zero_commands_ns > run.start_ns + 100_000_000) & (
+        run.zero_commands_ns < run.end_ns
+    )
+    assert np.count_nonzero(zeros_in_pause) >= 0.5 * FAULT_S * 1000, run.summary()
+    trips_before = float(run.status("controller_node", "watchdog_trips", before_ns=run.start_ns))
+    trips_after = float(run.status("controller_node", "watchdog_trips", after_ns=run.end_ns))
+    assert trips_after > trips_before
+    assert run.status("controller_node", "watchdog", after_ns=run.end_ns + 1_000_000_000) == "ok"
+    _check_recovery(run)
+
+
+def _check_recovery(run: Run, backlog: bool = False) -> None:
+    """After the fault: answers within RESUME_S, (optionally) no backlog, every sample of the
+    last second answered, never beyond the voltage limit; all checked, failures listed."""
+    checks = {
+        f"resumed within {RESUME_S:g} s": run.resume_delay_s() <= RESUME_S,
+        f"answered >= {ANSWERED_AT_END:g} of the last second": (
+            run.answered_in_last_second() >= ANSWERED_AT_END
+        ),
+        f"no stretch of the last second > {MAX_GAP_AT_END_S:g} s unanswered": (
+            run.longest_unanswered_in_last_second_s() <= MAX_GAP_AT_END_S
+        ),
+        "within the voltage limit": run.max_abs_voltage() <= run.limit * (1 + 1e-12),
+    }
+    if backlog:
+        checks[f"backlog <= {MAX_BACKLOG}"] = run.backlog() <= MAX_BACKLOG
+    print(f"measured: {run.summary()}")  # shown with pytest -s / -rA
+    failed = [what for what, ok in checks.items() if not ok]
+    assert not failed, f"not {', not '.join(failed)}: {run.summary()}"

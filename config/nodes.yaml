@@ -8,6 +8,8 @@
 
 plant_node:
   ros__parameters:
+    # file holding the secret that signs samples and commands (only its owner may read it); none: messages unsigned, anyone on the domain can command
+    auth_key_file: none
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0
     # diagnostics levels from what happened over this recent window; 0.1 <= value (s)
@@ -39,6 +41,8 @@ plant_node:
 
 controller_node:
   ros__parameters:
+    # file holding the secret that signs samples and commands (only its owner may read it); none: messages unsigned, anyone on the domain can command
+    auth_key_file: none
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0
     # diagnostics levels from what happened over this recent window; 0.1 <= value (s)
@@ -59,6 +63,10 @@ controller_node:
     watchdog_periods: 50
     # a stamp up to this many periods ahead continues the timeline; any other re-synchronises once no sample has continued it for this many periods; 1 <= value <= 100000
     max_gap_periods: 10
+    # offer the control switch /tail/control_enable (std_srvs/SetBool)
+    control_service: true
+    # nodes (full names) allowed to call the control switch: a request is refused while any other node has a client of it; []: anyone
+    control_callers: []
     # after a re-synchronisation, ramp the voltages in over this many samples; 0: no ramp; 0 <= value <= 100000
     resync_ramp_periods: 20
 

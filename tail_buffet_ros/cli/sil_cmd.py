@@ -14,11 +14,14 @@ import json
 import logging
 import os
 import signal
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from ..analysis.replay import analyze, read_recording
 from ..exceptions import SilError
 from ..io.config import default_config_path
+from ..nodes.message_auth import write_key
 from ..nodes.ros_env import random_domain_id
 from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, sampled_plant
 from .analyze_cmd import replay_plots
@@ -97,10 +100,14 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     duration = plan.duration_s
     wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * duration
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
-    try:
-        run = run_sil(plan, wall_limit)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # A fresh key per run, in a folder only this user can enter, gone with the run: no other
+    # process on the domain can command the plant, nor replay an earlier run's commands.
+    with tempfile.TemporaryDirectory(prefix="tail_buffet_key_") as key_dir:
+        plan.auth_key_file = write_key(Path(key_dir) / "loop.key")
+        try:
+            run = run_sil(plan, wall_limit)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     result = analyze(read_recording(plan.mcap), cfg.simulation.settle_s)
     planned = int(round(plan.duration_s * cfg.simulation.rate_hz))
     if result.summary["n_samples"] < planned:  # e.g. the plant was stopped from outside

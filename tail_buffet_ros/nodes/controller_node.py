@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool  # noqa: E402
 from ..io.config import load_config  # noqa: E402
 from ..simulation.integrate import ControllerStepper  # noqa: E402
 from ..simulation.sampled_models import channels, sampled_controller  # noqa: E402
-from . import runtime, sample_sync  # noqa: E402
+from . import message_auth, runtime, sample_sync  # noqa: E402
 from .msg_convert import MessageRejected, read_sensors, voltages_message  # noqa: E402
 from .parameters import DEFAULT_TAIL, ControllerParameters, declare  # noqa: E402
 
@@ -70,6 +70,8 @@ class ControllerNode(Node):
                 "discontinuous_samples",
                 "resyncs",
                 "rejected_samples",
+                "unauthenticated_samples",
+                "refused_requests",
                 "watchdog_trips",
                 "zero_commands",
             ),
@@ -86,11 +88,15 @@ class ControllerNode(Node):
 
         self.pub_cmd = self.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
+        self.messages = runtime.SignedJointStates(self, p.auth_key_file)
+        self.session: str | None = None  # the plant run of the samples answered
         sub = self.create_subscription(
-            JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS
+            JointState, "/tail/sensors", self._on_sample, runtime.LOOP_INPUT_QOS, raw=True
         )
-        srv = self.create_service(SetBool, "/tail/control_enable", self._on_enable)
-        self.waiter = runtime.Waiter(self, [sub], [srv])
+        services = []
+        if p.control_service:
+            services.append(self.create_service(SetBool, "/tail/control_enable", self._on_enable))
+        self.waiter = runtime.Waiter(self, [sub], services)
         # Housekeeping, checked between waits: the watchdog 5 times per timeout, zeros at the
         # sample rate while it is tripped, diagnostics.
         self.check_period = max(self.dt, self.watchdog_s / 5)
@@ -100,8 +106,8 @@ class ControllerNode(Node):
             f"{'on' if self.enabled else 'off'}, watchdog {self.watchdog_s * 1e3:g} ms"
         )
 
-    def _on_sample(self, msg: JointState) -> None:
-        self.pending.append(msg)  # answered in _answer, newest first: see there
+    def _on_sample(self, data: bytes) -> None:
+        self.pending.append(data)  # answered in _answer, newest first: see there
 
     def _answer(self) -> None:
         """Answer what arrived since the last wait: every valid sample steps the controller
@@ -110,17 +116,25 @@ class ControllerNode(Node):
         batch, self.pending = self.pending, []
         start = time.monotonic()
         answer, repeat = None, False
-        for msg in batch:
+        for data in batch:
             try:
+                msg, session = self.messages.decode(data, message_auth.SAMPLE)
                 y = read_sensors(msg, self.sensor_names)
                 key = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
                 if key < 0:
                     raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
+            except message_auth.AuthError as err:
+                self.counts["unauthenticated_samples"] += 1
+                self.last_rejection = str(err)
+                continue
             except MessageRejected as err:
                 self.counts["rejected_samples"] += 1
                 self.last_rejection = str(err)
                 continue
-            action, lost = self.sync.classify(key, start)
+            if self.session not in (None, session) and not self.sync.quiet(start):
+                action, lost = sample_sync.DISCONTINUOUS, 0  # another run's sample, replayed
+            else:
+                action, lost = self.sync.classify(key, start)
             if action == sample_sync.REPEAT:  # the lockstep plant re-sent an unanswered one
                 self.counts["repeated_samples"] += 1
                 repeat = True
@@ -134,10 +148,15 @@ class ControllerNode(Node):
             self.counts["samples"] += 1
             if answer is not None:
                 self.counts["skipped_samples"] += 1
+            self.session = session
             answer, repeat = (key, self._command(key, y)), False
         if answer is not None:
             key, command = answer
-            self.last_command = voltages_message(self.patch_names, command, *divmod(key, 10**9))
+            self.last_command = self.messages.encode(
+                voltages_message(self.patch_names, command, *divmod(key, 10**9)),
+                message_auth.COMMAND,
+                self.session,
+            )
         elif not repeat or self.last_command is None:
             return
         self.last_sample = start
@@ -211,6 +230,16 @@ class ControllerNode(Node):
         self.counts["zero_commands"] += 1
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
+        foreign = self._foreign_callers()
+        if foreign:
+            self.counts["refused_requests"] += 1
+            response.success = False
+            response.message = (
+                f"refused: {', '.join(foreign)} may not switch control (control_callers: "
+                f"{', '.join(self.params.control_callers)})"
+            )
+            self.get_logger().warning(response.message)
+            return response
         if request.data != self.enabled:
             self.stepper = ControllerStepper(self.dctrl)  # start (or stop) from rest
         self.enabled = bool(request.data)
@@ -219,6 +248,19 @@ class ControllerNode(Node):
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response
+
+    def _foreign_callers(self) -> list[str]:
+        """Nodes other than ``control_callers`` with a client of the control switch. rclpy
+        gives a request no caller identity, so the ROS graph is asked who could have sent it:
+        the writers of the service's request topic (DDS naming ``rq<service>Request``)."""
+        allowed = set(self.params.control_callers)
+        if not allowed:
+            return []
+        writers = self.get_publishers_info_by_topic(
+            f"rq{self.waiter.services[0].service_name}Request", no_mangle=True
+        )
+        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in writers}
+        return sorted(names - allowed)
 
     def _publish_diagnostics(self) -> None:
         values = {
@@ -238,7 +280,13 @@ class ControllerNode(Node):
             recent,
             per="samples",
             rates=("skipped_samples", "lost_samples"),
-            events=("rejected_samples", "discontinuous_samples", "resyncs"),
+            events=(
+                "rejected_samples",
+                "unauthenticated_samples",
+                "refused_requests",
+                "discontinuous_samples",
+                "resyncs",
+            ),
         )
         if self.tripped:
             level, message = runtime.ERROR, "watchdog tripped: no sensor samples, voltages zero"

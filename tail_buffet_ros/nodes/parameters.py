@@ -15,6 +15,7 @@ from ..exceptions import ConfigError
 from ..io.schema import build, describe_range, spec
 
 DEFAULT_TAIL = "default"  # the packaged config/tail_buffet.yaml
+NO_KEY = "none"  # auth_key_file: unsigned messages
 
 
 class ParameterError(ConfigError):
@@ -28,9 +29,15 @@ def param(default: Any, help: str, **limits: Any) -> Any:
 
 
 @dataclasses.dataclass(frozen=True)
-class HealthParameters:
-    """Diagnostics of the loop nodes: levels from the rates over a recent window."""
+class LoopParameters:
+    """What the plant and the controller share: the key of their messages, the diagnostics
+    (levels from the fault rates over a recent window)."""
 
+    auth_key_file: str = param(
+        NO_KEY,
+        "file holding the secret that signs samples and commands (only its owner may read it); "
+        f"{NO_KEY}: messages unsigned, anyone on the domain can command",
+    )
     diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
     health_window_s: float = param(
         2.0, "diagnostics levels from what happened over this recent window", lo=0.1, unit="s"
@@ -44,7 +51,7 @@ class HealthParameters:
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantParameters(HealthParameters):
+class PlantParameters(LoopParameters):
     """Parameters of ``plant_node``."""
 
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
@@ -94,7 +101,7 @@ class PlantParameters(HealthParameters):
 
 
 @dataclasses.dataclass(frozen=True)
-class ControllerParameters(HealthParameters):
+class ControllerParameters(LoopParameters):
     """Parameters of ``controller_node``."""
 
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
@@ -123,6 +130,14 @@ class ControllerParameters(HealthParameters):
         "once no sample has continued it for this many periods",
         lo=1,
         hi=100_000,
+    )
+    control_service: bool = param(
+        True, "offer the control switch /tail/control_enable (std_srvs/SetBool)"
+    )
+    control_callers: tuple[str, ...] = param(
+        (),
+        "nodes (full names) allowed to call the control switch: a request is refused while "
+        "any other node has a client of it; []: anyone",
     )
     resync_ramp_periods: int = param(
         20,

@@ -40,7 +40,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from ..io.config import load_config  # noqa: E402
 from ..simulation.integrate import PlantStepper  # noqa: E402
 from ..simulation.sampled_models import channels, sampled_plant  # noqa: E402
-from . import runtime  # noqa: E402
+from . import message_auth, runtime  # noqa: E402
 from .msg_convert import (  # noqa: E402
     MessageRejected,
     clock_message,
@@ -94,6 +94,7 @@ class PlantNode(Node):
                 "samples",
                 "commands",
                 "rejected_commands",
+                "unauthenticated_commands",
                 "stale_commands",
                 "resent_samples",
                 "missed_commands",
@@ -114,8 +115,10 @@ class PlantNode(Node):
         self.pub_monitor = self.create_publisher(JointState, "/tail/monitor", runtime.DATA_QOS)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", runtime.STATUS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
+        self.messages = runtime.SignedJointStates(self, p.auth_key_file)
+        self.session = message_auth.new_session()  # commands must answer this run's samples
         self.sub_command = self.create_subscription(
-            JointState, "/tail/voltage_cmd", self._on_command, runtime.DATA_QOS
+            JointState, "/tail/voltage_cmd", self._on_command, runtime.LOOP_INPUT_QOS, raw=True
         )
         self.created = time.monotonic()
         # Lockstep waits for the commands (runtime.Waiter); realtime sleeps to each tick and
@@ -162,7 +165,9 @@ class PlantNode(Node):
         t = self.k * self.dt
         y, self.z = self.stepper.outputs()
         self.pub_clock.publish(clock_message(t))
-        self._sample = sensors_message(self.sensor_names, y, t)  # kept for a re-send
+        self._sample = self.messages.encode(  # kept for a re-send
+            sensors_message(self.sensor_names, y, t), message_auth.SAMPLE, self.session
+        )
         self.pub_sensors.publish(self._sample)
         self.sent[self.k % RING] = time.time_ns()  # the clock of DDS reception stamps
         self.waiting_since = time.monotonic()
@@ -195,10 +200,17 @@ class PlantNode(Node):
         self.done.set_result(True)
 
     # -- commands ------------------------------------------------------------------------------
-    def _on_command(self, msg: JointState, info: dict) -> None:
+    def _on_command(self, data: bytes, info: dict) -> None:
         received_ns = info.get("received_timestamp") or time.time_ns()
         try:
+            msg, session = self.messages.decode(data, message_auth.COMMAND)
+            if session not in (None, self.session):
+                raise message_auth.AuthError(f"session {session!r} is not this run's")
             command = read_voltages(msg, self.patch_names)
+        except message_auth.AuthError as err:
+            self.counts["unauthenticated_commands"] += 1
+            self.last_rejection = str(err)
+            return
         except MessageRejected as err:
             self.counts["rejected_commands"] += 1
             self.last_rejection = str(err)
@@ -287,7 +299,7 @@ class PlantNode(Node):
             recent,
             per="samples",
             rates=("missed_commands", "lockstep_timeouts", "deadline_misses"),
-            events=("rejected_commands", "stalls"),
+            events=("rejected_commands", "unauthenticated_commands", "stalls"),
         )
         if recent["zeroed_samples"]:  # no fresh command for longer than the hold time
             level = runtime.ERROR
@@ -300,6 +312,7 @@ class PlantNode(Node):
             "target_rate_hz": self.rate,
             "seed": self.seed,
             "delay_samples": self.delay,
+            "signed": self.messages.auth is not None,
             **c,
             **{f"recent {k}": v for k, v in recent.items()},
             **self.round_trip.summary("round_trip"),

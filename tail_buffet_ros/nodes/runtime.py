@@ -30,7 +30,13 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
 from ..exceptions import ConfigError, DataFileError  # noqa: E402
+from . import message_auth  # noqa: E402
+from .msg_convert import MessageRejected  # noqa: E402
+from .parameters import NO_KEY, ParameterError  # noqa: E402
 
 #: Sensor samples, commands and the monitor: reliable (lockstep must not lose one), deep enough
 #: for bursts of a few hundred ms at 1 kHz.
@@ -44,6 +50,16 @@ DATA_QOS = QoSProfile(
 STATUS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: What the plant and the controller take from each other: reliable, and shallow, since an
+#: answer more than a few samples old is never applied: a flood then costs a bounded queue, and
+#: a paused node wakes up to a short backlog.
+LOOP_INPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=32,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
@@ -152,6 +168,39 @@ class Waiter:
                     request, header = srv.handle.service_take_request(srv.srv_type.Request)
                 if header is not None:
                     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+
+
+class SignedJointStates:
+    """JointState messages to and from the other loop node, signed with the shared key
+    (:mod:`message_auth`) when ``auth_key_file`` is set, else plain."""
+
+    def __init__(self, node: Node, key_file: str) -> None:
+        self.auth = None
+        if key_file != NO_KEY:
+            try:
+                self.auth = message_auth.MessageAuth(message_auth.read_key(key_file))
+            except ValueError as err:
+                raise ParameterError(
+                    f"parameter {node.get_name()}.auth_key_file = {key_file!r} is invalid; "
+                    f"allowed: a key file of at least {message_auth.MIN_KEY_BYTES} bytes that "
+                    f"only its owner can read ({err})"
+                ) from err
+
+    def encode(self, msg: JointState, kind: bytes, session: str) -> JointState | bytes:
+        """What to publish: the signed bytes (for ``session``), or the message itself."""
+        if self.auth is None:
+            return msg
+        msg.header.frame_id = message_auth.tag_placeholder(session)
+        return self.auth.sign(kind, serialize_message(msg))
+
+    def decode(self, data: bytes, kind: bytes) -> tuple[JointState, str | None]:
+        """The message taken as raw bytes and its session (None unsigned); raises
+        :class:`message_auth.AuthError` for a message not signed with the key."""
+        session = None if self.auth is None else self.auth.verify(kind, data)
+        try:
+            return deserialize_message(data, JointState), session
+        except Exception as err:  # rclpy raises its own errors for truncated CDR
+            raise MessageRejected(f"undecodable message ({type(err).__name__})") from err
 
 
 def status(node: Node, level: int, message: str, values: dict[str, object]) -> DiagnosticArray:

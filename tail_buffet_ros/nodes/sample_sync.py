@@ -44,9 +44,13 @@ class SampleSync:
         ahead = key - last
         if 0 < ahead <= self.max_gap_periods * self.dt_ns + self.dt_ns // 2:
             return self._accept(key, now_s, NEXT, max(round(ahead / self.dt_ns) - 1, 0))
-        if now_s - self.last_accepted_s > self.max_gap_periods * self.dt_ns * 1e-9:
+        if self.quiet(now_s):
             return self._accept(key, now_s, RESYNC, 0)
         return DISCONTINUOUS, 0
+
+    def quiet(self, now_s: float) -> bool:
+        """True when no sample has continued the timeline for ``max_gap_periods`` periods."""
+        return now_s - self.last_accepted_s > self.max_gap_periods * self.dt_ns * 1e-9
 
     def _accept(self, key: int, now_s: float, action: str, lost: int) -> tuple[str, int]:
         self.last_key, self.last_accepted_s = key, now_s

@@ -6,7 +6,9 @@ over by re-sending it until it is answered). The supervisor is a small rclpy
 node in this process: it follows ``/clock``, switches control on through the controller's
 ``SetBool`` service at the open-loop time, and waits for the plant to finish its duration. Then
 the recorder is stopped first (SIGINT: it finalises the MCAP), then the controller. A node that
-dies early stops the run with its exit code and the end of its log.
+dies early stops the run with its exit code and the end of its log; a recorder that failed to
+write (disk full) with its own one-line reason instead (from its log, else from its ERROR on
+``/diagnostics``: its log may be on the full disk too).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from . import runtime  # noqa: E402
 log = logging.getLogger(__name__)
 
 NODES = ("recorder_node", "controller_node", "plant_node")
+SUPERVISOR = "/sil_supervisor"
 STOP_WAIT_S = 20.0
 
 
@@ -53,6 +56,7 @@ class SilPlan:
     controller: str
     seed: int
     metadata: dict[str, str] = field(default_factory=dict)
+    auth_key_file: Path | None = None  # the key the plant and the controller sign with
 
     @property
     def duration_s(self) -> float:
@@ -65,7 +69,11 @@ class SilPlan:
 
 def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
     """``--ros-args`` of each node."""
+    # The plant and the controller sign their messages with the run's key; only the
+    # supervisor may switch control.
     common = ["-p", f"tail_config:={plan.tail_config}"]
+    if plan.auth_key_file is not None:
+        common += ["-p", f"auth_key_file:={plan.auth_key_file}"]
     # YAML single-quoted (quotes doubled): a bare JSON object would parse as a mapping.
     meta = json.dumps({**plan.metadata, "mode": plan.mode, "seed": str(plan.seed)})
     meta = meta.replace("'", "''")
@@ -73,6 +81,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
         "recorder_node": ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"],
         "controller_node": common
         + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
+        + ["-p", f"control_callers:=[{SUPERVISOR}]"]
         # Lockstep switches at a sample (deterministic); realtime through the service.
         + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else []),
         "plant_node": common
@@ -93,7 +102,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
 
 class _Supervisor(Node):
     def __init__(self) -> None:
-        super().__init__("sil_supervisor")
+        super().__init__(SUPERVISOR.lstrip("/"))
         self.sim_time = -1.0
         # Depth 1, best effort, taken by polling: only the latest time matters, and 1 kHz of
         # executor wake-ups would take CPU time from the nodes (two cores).
@@ -101,6 +110,7 @@ class _Supervisor(Node):
         self.clock_sub = self.create_subscription(ClockMsg, "/clock", self._on_clock, latest)
         self.enable = self.create_client(SetBool, "/tail/control_enable")
         self.command_subscribers = 0
+        self.recorder_error: str | None = None  # the recorder's ERROR status message
         self.diag_sub = self.create_subscription(
             DiagnosticArray, "/diagnostics", self._on_diagnostics, runtime.STATUS_QOS
         )
@@ -110,6 +120,8 @@ class _Supervisor(Node):
             if st.name == "controller_node":
                 values = {kv.key: kv.value for kv in st.values}
                 self.command_subscribers = int(values.get("command_subscribers", 0))
+            elif st.name == "recorder_node" and st.level == runtime.ERROR:
+                self.recorder_error = st.message
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -124,6 +136,30 @@ def _start(name: str, args: list[str], logs: Path, env: dict) -> subprocess.Pope
 def _tail(logs: Path, name: str, lines: int = 15) -> str:
     text = (logs / f"{name}.log").read_text(errors="replace").splitlines()
     return "\n".join(text[-lines:])
+
+
+RECORDER_ERROR = "recorder_node: error: "
+
+
+def _failed(sup: _Supervisor, logs: Path, name: str, code: int, ended: str = "exited") -> SilError:
+    """The error of a node that ended with ``code``: a recorder's own error line (its write
+    failure, one line) when it gave one, else the exit code and the end of the log."""
+    if name == "recorder_node":
+        try:
+            lines = (logs / f"{name}.log").read_text(errors="replace").splitlines()
+        except OSError:
+            lines = []
+        own = [line for line in lines if line.startswith(RECORDER_ERROR)]
+        if own:
+            return SilError(f"recorder_node: {own[-1][len(RECORDER_ERROR) :]}")
+        runtime.drain(sup.diag_sub)  # its ERROR status, published before it exited
+        if sup.recorder_error:
+            return SilError(f"recorder_node: {sup.recorder_error}")
+    try:
+        tail = _tail(logs, name)
+    except OSError as err:
+        tail = f"(log unreadable: {err.strerror})"
+    return SilError(f"{name} {ended} with code {code}:\n{tail}")
 
 
 def _stop(proc: subprocess.Popen) -> int:
@@ -172,9 +208,7 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
             runtime.drain(sup.clock_sub)
             for name in ("recorder_node", "controller_node"):
                 if procs[name].poll() is not None:
-                    raise SilError(
-                        f"{name} exited with code {procs[name].returncode}:\n{_tail(logs, name)}"
-                    )
+                    raise _failed(sup, logs, name, procs[name].returncode)
             if time.monotonic() - start > wall_limit_s:
                 raise SilError(f"the run took longer than {wall_limit_s:g} s of wall time")
             if (
@@ -192,13 +226,13 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
             raise SilError(f"plant_node exited with code {code}:\n{_tail(logs, 'plant_node')}")
     finally:
         codes = {name: _stop(procs[name]) for name in NODES if name in procs}
+        failure = None
+        if codes.get("recorder_node") not in (0, None):  # e.g. its file could not be finalised
+            failure = _failed(sup, logs, "recorder_node", codes["recorder_node"], "ended")
         sup.destroy_node()
         rclpy.try_shutdown()
-    if codes.get("recorder_node") != 0:
-        raise SilError(
-            f"recorder_node ended with code {codes['recorder_node']}:\n"
-            + _tail(logs, "recorder_node")
-        )
+    if failure is not None:
+        raise failure
     return {
         "mcap": str(plan.mcap),
         "logs": str(logs),
@@ -215,7 +249,7 @@ def _await_recorder_on_commands(sup: _Supervisor, procs: dict, logs: Path, deadl
     while sup.command_subscribers < 1:
         for name, proc in procs.items():
             if proc.poll() is not None:
-                raise SilError(f"{name} exited with code {proc.returncode}:\n{_tail(logs, name)}")
+                raise _failed(sup, logs, name, proc.returncode)
         if time.monotonic() > deadline:
             raise SilError("the recorder never subscribed to the controller's commands")
         time.sleep(0.05)

@@ -1,0 +1,188 @@
+"""A hostile process on the suite's domain, for the fault tests (bounded in count and time).
+
+    python ros_attack.py forge-stamps OFFSET_S [OFFSET_S ...]   samples stamped relative to the
+                                                               newest plant sample
+    python ros_attack.py rogue-commands SECONDS VOLTS           answer every plant sample with a
+                                                               forged command (unsigned)
+    python ros_attack.py flood SECONDS                          forged commands as fast as
+                                                               possible; sensor samples counted
+    python ros_attack.py switch true|false [--name NODE]        call /tail/control_enable
+
+Each prints one JSON object: what it did, and the last diagnostics of every node it heard
+({node: {"level", "message", "values"}}) under "diagnostics", and the largest applied voltage
+the plant's monitor reported while it listened (``max_applied_V``) and how many samples applied
+the forged voltages (``forged_applied``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from tail_buffet_ros.nodes import runtime  # sets up the environment before rclpy
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+SENSORS = ["s1", "s2", "s3", "s4"]
+PATCHES = [f"P{i}" for i in range(1, 10)]
+MAX_MESSAGES = 300_000  # the flood's bound, whatever its rate
+
+
+class Attacker:
+    def __init__(self, name: str) -> None:
+        self.node = rclpy.create_node(name)
+        self.diagnostics: dict[str, dict] = {}
+        self.newest: JointState | None = None
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", self._on_diag, runtime.STATUS_QOS
+        )
+        self.sub = self.node.create_subscription(
+            JointState, "/tail/sensors", self._on_sample, runtime.DATA_QOS
+        )
+        self.max_applied = 0.0  # largest |V| the plant reports applied (/tail/monitor)
+        self.forged_volts: float | None = None
+        self.forged_applied = 0  # monitor samples whose applied voltages are the forged ones
+        self.sub_monitor = self.node.create_subscription(
+            JointState, "/tail/monitor", self._on_monitor, runtime.DATA_QOS
+        )
+        self.executor = runtime.make_executor()
+        self.executor.add_node(self.node)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            level = st.level
+            self.diagnostics[st.name] = {
+                "level": int.from_bytes(level, "little") if isinstance(level, bytes) else level,
+                "message": st.message,
+                "values": {kv.key: kv.value for kv in st.values},
+            }
+
+    def _on_monitor(self, msg: JointState) -> None:
+        applied = list(msg.position[1:])
+        self.max_applied = max([self.max_applied] + [abs(v) for v in applied])
+        self.forged_applied += int(all(v == self.forged_volts for v in applied))
+
+    def _on_sample(self, msg: JointState) -> None:
+        self.newest = msg
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait_for_samples(self, timeout_s: float = 30.0) -> None:
+        end = time.monotonic() + timeout_s
+        while self.newest is None and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        if self.newest is None:
+            raise SystemExit("no plant samples on this domain")
+
+
+def _stamped(names: list[str], field: str, value: float, sec: int, nanosec: int) -> JointState:
+    msg = JointState(name=names)
+    setattr(msg, field, [value] * len(names))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    return msg
+
+
+def _stamp_s(msg: JointState) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def forge_stamps(a: Attacker, offsets: list[float]) -> dict:
+    a.wait_for_samples()
+    pub = a.node.create_publisher(JointState, "/tail/sensors", runtime.DATA_QOS)
+    a.spin(1.0)  # matched, and the loop running
+    s = a.newest.header.stamp
+    newest_ns = s.sec * 10**9 + s.nanosec
+    sent = []
+    for offset in offsets:
+        key = max(newest_ns + int(round(offset * 1e9)), 0)
+        pub.publish(_stamped(SENSORS, "velocity", 0.0, *divmod(key, 10**9)))
+        sent.append(key)
+    a.spin(3.0)
+    return {"sent_stamps_ns": sent}
+
+
+def rogue_commands(a: Attacker, seconds: float, volts: float) -> dict:
+    a.wait_for_samples()
+    pub = a.node.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
+    a.forged_volts = volts
+    sent, answered = 0, None
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and sent < MAX_MESSAGES:
+        a.executor.spin_once(timeout_sec=0.005)
+        if a.newest is not answered:  # answer each sample as a controller would
+            answered = a.newest
+            s = answered.header.stamp
+            pub.publish(_stamped(PATCHES, "effort", volts, s.sec, s.nanosec))
+            sent += 1
+    a.spin(2.5)
+    return {"sent": sent}
+
+
+def flood(a: Attacker, seconds: float) -> dict:
+    a.wait_for_samples()
+    pub = a.node.create_publisher(JointState, "/tail/voltage_cmd", runtime.DATA_QOS)
+    a.spin(0.5)
+    first = _stamp_s(a.newest)
+    start, sent = time.monotonic(), 0
+    a.forged_volts = 555.0
+    msg = _stamped(PATCHES, "effort", a.forged_volts, 0, 0)
+    while time.monotonic() - start < seconds and sent < MAX_MESSAGES:
+        s = a.newest.header.stamp
+        msg.header.stamp.sec, msg.header.stamp.nanosec = s.sec, s.nanosec
+        for _ in range(50):
+            pub.publish(msg)
+        sent += 50
+        runtime.drain(a.sub)  # the plant's samples and what it applied during the flood
+        runtime.drain(a.sub_monitor)
+    elapsed = time.monotonic() - start
+    # Plant time advanced over the flood's wall time: a plant that fell behind (slipped) or
+    # stopped shows here, whatever this process could take.
+    plant_s = _stamp_s(a.newest) - first
+    a.spin(2.5)
+    return {"sent": sent, "seconds": elapsed, "plant_seconds": plant_s}
+
+
+def switch(a: Attacker, data: bool) -> dict:
+    client = a.node.create_client(SetBool, "/tail/control_enable")
+    if not client.wait_for_service(timeout_sec=30.0):
+        raise SystemExit("no control switch on this domain")
+    a.spin(1.0)  # the controller sees this client in the graph
+    future = client.call_async(SetBool.Request(data=data))
+    a.executor.spin_until_future_complete(future, timeout_sec=10.0)
+    result = future.result()
+    a.spin(1.5)
+    return {"success": bool(result.success), "message": result.message}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("action", choices=("forge-stamps", "rogue-commands", "flood", "switch"))
+    parser.add_argument("args", nargs="*")
+    parser.add_argument("--name", default="intruder")
+    args = parser.parse_args()
+    rclpy.init()
+    a = Attacker(args.name)
+    if args.action == "forge-stamps":
+        out = forge_stamps(a, [float(x) for x in args.args])
+    elif args.action == "rogue-commands":
+        out = rogue_commands(a, float(args.args[0]), float(args.args[1]))
+    elif args.action == "flood":
+        out = flood(a, float(args.args[0]))
+    else:
+        out = switch(a, args.args[0] == "true")
+    out["diagnostics"] = a.diagnostics
+    out["max_applied_V"] = a.max_applied
+    out["forged_applied"] = a.forged_applied
+    print(json.dumps(out))
+    a.node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,130 @@
+"""Hostile input on the loop, on private loopback domains: forged stamps, a rogue commander, a
+foreign caller of the control switch, a flood of forged commands. Each test runs a realtime
+plant and the controller as node processes and an attacker process (``ros_attack.py``); the
+default tail's models are built once per module (``models`` of test_nodes)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from ros_helpers import ros_env, start_node, stop
+from test_nodes import models  # noqa: F401  (the module's model fixture)
+
+from tail_buffet_ros.nodes.message_auth import write_key
+
+pytestmark = pytest.mark.slow
+
+ATTACK = Path(__file__).with_name("ros_attack.py")
+LIMIT_V = 600.0
+
+
+def _attack(env: dict, *args: str, timeout: float = 90.0) -> dict:
+    out = subprocess.run(
+        [sys.executable, str(ATTACK), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout)
+
+
+def _loop(tmp_path: Path, signed: bool, **controller) -> tuple[dict, list]:
+    """A realtime plant and an enabled controller on a fresh domain (signed with a new key)."""
+    env = ros_env()
+    keys = {}
+    if signed:
+        keys["auth_key_file"] = str(write_key(tmp_path / "loop.key"))
+    ctrl = start_node(
+        "controller_node", {"enabled": True, **keys, **controller}, env, tmp_path / "c.log"
+    )
+    plant = start_node(
+        "plant_node",
+        {"mode": "realtime", "wait_for_controller": True, **keys},
+        env,
+        tmp_path / "p.log",
+    )
+    return env, [plant, ctrl]
+
+
+def _values(report: dict, node: str) -> dict:
+    return report["diagnostics"][node]["values"]
+
+
+def test_forged_stamps_neither_reset_the_controller_nor_lock_it_out(tmp_path):
+    """The measured faults: five old stamps in a row (then a restart was assumed and the state
+    reset, and every later sample was refused), one stamp 40 ms ahead (a reset too)."""
+    env, procs = _loop(tmp_path, signed=False)
+    try:
+        forged = [-1.0, -0.999, -0.998, -0.997, -0.996, 0.04]
+        report = _attack(env, "forge-stamps", *map(str, forged))
+        c = _values(report, "controller_node")
+        assert int(c["resyncs"]) == 0
+        assert int(c["discontinuous_samples"]) == len(forged)
+        again = _attack(env, "forge-stamps")  # no forgery: is the loop still answered?
+        c2, p2 = _values(again, "controller_node"), _values(again, "plant_node")
+        assert int(c2["samples"]) > int(c["samples"]) + 1000  # control goes on
+        assert int(p2["recent missed_commands"]) < 0.1 * int(p2["recent samples"])
+    finally:
+        for p in procs:
+            stop(p)
+
+
+@pytest.mark.parametrize("signed", [True, False], ids=["signed", "unsigned"])
+def test_a_rogue_commander_cannot_drive_the_actuators_of_a_signed_loop(tmp_path, signed):
+    """Forged 555 V commands answering every sample: applied by an unsigned loop (the attack
+    works and is seen), refused and counted by a signed one."""
+    env, procs = _loop(tmp_path, signed=signed)
+    try:
+        report = _attack(env, "rogue-commands", "3", "555")
+        p = _values(report, "plant_node")
+        assert report["sent"] > 1000
+        if signed:
+            assert int(p["unauthenticated_commands"]) >= 0.9 * report["sent"]
+            assert report["forged_applied"] == 0
+            assert p["signed"] == "True"
+        else:
+            assert report["forged_applied"] > 100
+            assert int(p["unauthenticated_commands"]) == 0
+        assert report["max_applied_V"] <= LIMIT_V
+    finally:
+        for proc in procs:
+            stop(proc)
+
+
+def test_the_control_switch_refuses_a_foreign_caller(tmp_path):
+    env, procs = _loop(tmp_path, signed=True, control_callers="[/sil_supervisor]")
+    try:
+        refused = _attack(env, "switch", "false", "--name", "intruder")
+        assert not refused["success"] and "/intruder" in refused["message"]
+        c = _values(refused, "controller_node")
+        assert c["enabled"] == "True" and int(c["refused_requests"]) == 1
+        allowed = _attack(env, "switch", "false", "--name", "sil_supervisor")
+        assert allowed["success"]
+        assert _values(allowed, "controller_node")["enabled"] == "False"
+    finally:
+        for p in procs:
+            stop(p)
+
+
+def test_a_flood_of_forged_commands_leaves_the_loop_at_its_rate(tmp_path):
+    """3 s of forged commands as fast as one Python process publishes them: the plant keeps
+    >= 99 % of its 1 kHz, applies none of them and counts them."""
+    env, procs = _loop(tmp_path, signed=True)
+    try:
+        report = _attack(env, "flood", "3")
+        rate = 1000.0 * report["plant_seconds"] / report["seconds"]  # samples per second
+        p = _values(report, "plant_node")
+        print(f"flood: {report['sent'] / report['seconds']:.0f} msg/s, plant {rate:.1f} Hz")
+        assert report["sent"] / report["seconds"] > 5000
+        assert rate >= 990.0
+        assert int(p["unauthenticated_commands"]) > 0
+        assert report["forged_applied"] == 0 and report["max_applied_V"] <= LIMIT_V
+    finally:
+        for proc in procs:
+            stop(proc)

@@ -9,12 +9,21 @@ the epoch); publish time is the sender's source timestamp. The file is finalised
 written) on Ctrl-C and SIGTERM: ``close()`` runs on every way out of
 :func:`~tail_buffet_ros.nodes.runtime.run`. With ``bag_directory`` the output is a rosbag2 bag
 folder: ``<folder>/<folder name>_0.mcap`` and ``metadata.yaml``.
+
+Crash safety: chunks close after ``chunk_period_s`` (log or wall time) and the file is fsync'ed
+every ``fsync_period_s``, so SIGKILL loses at most about ``chunk_period_s`` of messages
+(``tail-buffet recover`` makes the rest a complete file). A write error of the file (disk full,
+I/O error) stops the recording: the node writes nothing more, publishes ERROR on
+``/diagnostics`` with the reason, prints one line ``recorder_node: error: ...`` and exits with
+code :data:`WRITE_FAILED` (the file up to its last closed chunk stays recoverable).
 """
 
 from __future__ import annotations
 
+import errno
 import importlib
 import json
+import struct
 import sys
 import time
 from pathlib import Path
@@ -38,6 +47,8 @@ DISCOVERY_PERIOD_S = 0.1
 #: The recorder does not spin an executor (one wake-up per message would cost a core at 4,000
 #: messages/s on this machine): every 5 ms it takes what the reliable queues hold.
 POLL_PERIOD_S = 0.005
+#: Exit code after a write error of the recording (2 is a parameter error).
+WRITE_FAILED = 3
 
 
 def message_class(type_name: str) -> type:
@@ -122,7 +133,12 @@ class RecorderNode(Node):
             ) from err
         self.folder, self.path = _output(p)
         try:
-            self.log = McapLog(self.path, metadata=metadata or None)
+            self.log = McapLog(
+                self.path,
+                metadata=metadata or None,
+                chunk_period_s=p.chunk_period_s,
+                fsync_period_s=p.fsync_period_s,
+            )
         except OSError as err:
             raise ParameterError(
                 f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a writable "
@@ -137,6 +153,8 @@ class RecorderNode(Node):
         self.subscriptions_by_topic: dict[str, object] = {}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", runtime.STATUS_QOS)
         self._due = {"discover": 0.0, "diagnostics": 0.0}
+        self.failure: str | None = None  # why the recording stopped (a write error)
+        self._closing = False
         self.get_logger().info(f"recording {', '.join(self.topics)} to {self.path}")
 
     def _discover(self) -> None:
@@ -166,7 +184,14 @@ class RecorderNode(Node):
         seconds until the next poll."""
         for sub in self.subscriptions_by_topic.values():
             runtime.drain(sub)
+        if self.failure is not None:
+            return 0.0
         now = time.monotonic()
+        try:
+            self.log.tick(now)  # the open chunk to disk once chunk_period_s old; fsync
+        except OSError as err:
+            self._fail(err)
+            return 0.0
         if now >= self._due["discover"]:
             self._due["discover"] = now + DISCOVERY_PERIOD_S
             self._discover()
@@ -177,8 +202,58 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         # Log time: when DDS received it (taken in batches, so not the time of the take).
+        if self.failure is not None:
+            return
         received = info.get("received_timestamp") or time.time_ns()
-        self.log.write(topic, data, received, info.get("source_timestamp") or received)
+        try:
+            self.log.write(topic, data, received, info.get("source_timestamp") or received)
+        except OSError as err:
+            self._fail(err)
+
+    def _fail(self, err: OSError, finishing: bool = False, path: Path | None = None) -> None:
+        """Stop recording after a write error (of ``path``, default the MCAP file): the file
+        closed as it is, ERROR on /diagnostics, one line on stderr; the node then ends
+        (``done``) and exits with :data:`WRITE_FAILED`."""
+        log = self.log
+        complete = log.closed  # the MCAP was finalised; the error is the bag's metadata.yaml
+        if not log.closed:
+            log.abort()
+        kind = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded"}.get(
+            err.errno, "I/O error" if err.errno == errno.EIO else "write error"
+        )
+        if complete:
+            keep = f"{self.path} itself is complete"
+        elif log.flushed_end_ns is not None and log.start_ns is not None:
+            span = 1e-9 * (log.flushed_end_ns - log.start_ns)
+            plant = self._plant_time_on_disk()
+            upto = f"{span:.2f} s" if plant is None else f"plant time {plant:.2f} s"
+            also = "" if plant is None else f"{span:.2f} s after its first message, "
+            keep = (
+                f"the recording up to {upto} ({also}{log.flushed_messages} messages) is "
+                "recoverable with tail-buffet recover"
+            )
+            if finishing and log.flushed_messages == sum(log.counts.values()):
+                keep = f"every message is on disk but not the summary: {keep}"
+        else:
+            keep = "no complete chunk was written (nothing to recover)"
+        what = " while finalising it" if finishing else ""
+        self.failure = f"{kind} writing {path or self.path}{what} ({err.strerror or err}); {keep}"
+        try:
+            print(f"recorder_node: error: {self.failure}", file=sys.stderr, flush=True)
+        except OSError:  # stderr on the full disk too: /diagnostics still says it
+            pass
+        self._publish_diagnostics()
+        if not self.done.done():
+            self.done.set_result(WRITE_FAILED)
+
+    def _plant_time_on_disk(self) -> float | None:
+        """The last /clock time (s) in a closed chunk, from its CDR bytes; None without one."""
+        for topic, (type_name, _) in self.types.items():
+            data = self.log.flushed_last.get(topic)
+            if type_name == "rosgraph_msgs/msg/Clock" and data is not None and len(data) >= 12:
+                sec, nanosec = struct.unpack("<iI" if data[1] else ">iI", data[4:12])
+                return sec + 1e-9 * nanosec
+        return None
 
     def _publish_diagnostics(self) -> None:
         missing = [t for t in self.topics if t not in self.subscriptions_by_topic]
@@ -186,34 +261,63 @@ class RecorderNode(Node):
             "output": str(self.path),
             **{f"messages {t}": n for t, n in self.log.counts.items()},
             "topics_not_seen": ", ".join(missing),
+            "chunks": self.log.chunks,
+            "bytes_written": self.log.bytes_written,
         }
         level = runtime.WARN if missing else runtime.OK
         message = f"waiting for {', '.join(missing)}" if missing else "recording"
+        if self.failure is not None:
+            level, message = runtime.ERROR, self.failure
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:
-        """Finalise the MCAP file (and the bag's metadata.yaml)."""
-        if self.log.closed:
+        """Finalise the MCAP file (and the bag's metadata.yaml); after a write error only
+        deliver the ERROR status. Runs once."""
+        if self._closing:
             return
-        for sub in self.subscriptions_by_topic.values():  # what arrived since the last poll
-            runtime.drain(sub)
-        self.log.close()
-        if self.folder is not None:
-            write_bag_metadata(
-                self.folder,
-                self.path.name,
-                self.types,
-                self.log.counts,
-                self.log.start_ns or 0,
-                self.log.end_ns or 0,
-            )
-        total = sum(self.log.counts.values())
-        print(f"recorder_node: wrote {total} messages to {self.path}", file=sys.stderr)
+        self._closing = True
+        if self.failure is None:
+            for sub in self.subscriptions_by_topic.values():  # what arrived since the last poll
+                runtime.drain(sub)
+        if self.failure is None and not self.log.closed:
+            try:
+                self.log.close()
+            except OSError as err:
+                self._fail(err, finishing=True)
+        if self.failure is None and self.folder is not None:
+            try:
+                write_bag_metadata(
+                    self.folder,
+                    self.path.name,
+                    self.types,
+                    self.log.counts,
+                    self.log.start_ns or 0,
+                    self.log.end_ns or 0,
+                )
+            except OSError as err:
+                self._fail(err, finishing=True, path=self.folder / "metadata.yaml")
+        if self.failure is None:
+            total = sum(self.log.counts.values())
+            try:
+                print(f"recorder_node: wrote {total} messages to {self.path}", file=sys.stderr)
+            except OSError:
+                pass
+        else:
+            runtime.flush(self)  # the ERROR status reaches its subscribers before the exit
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``recorder_node``."""
-    return runtime.run("recorder_node", RecorderNode, args)
+    """Console script ``recorder_node``; exit code :data:`WRITE_FAILED` after a write error."""
+    nodes: list[RecorderNode] = []
+
+    def factory() -> RecorderNode:
+        nodes.append(RecorderNode())
+        return nodes[-1]
+
+    code = runtime.run("recorder_node", factory, args)
+    if code == 0 and nodes and nodes[0].failure is not None:
+        return WRITE_FAILED
+    return code
 
 
 if __name__ == "__main__":

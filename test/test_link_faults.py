@@ -368,9 +368,14 @@ def test_paused_plant_trips_the_watchdog_and_control_resumes(tmp_path, models):
         run.zero_commands_ns < run.end_ns
     )
     assert np.count_nonzero(zeros_in_pause) >= 0.5 * FAULT_S * 1000, run.summary()
-    trips_before = float(run.status("controller_node", "watchdog_trips", before_ns=run.start_ns))
-    trips_after = float(run.status("controller_node", "watchdog_trips", after_ns=run.end_ns))
-    assert trips_after > trips_before
+    during = [
+        v["watchdog"]
+        for t, n, v in run.statuses
+        if n == "controller_node"
+        and "watchdog" in v
+        and run.start_ns < t < run.end_ns + 500_000_000
+    ]
+    assert "tripped" in during, during  # its diagnostics said so while the plant was stopped
     assert run.status("controller_node", "watchdog", after_ns=run.end_ns + 1_000_000_000) == "ok"
     _check_recovery(run)
 

@@ -10,6 +10,8 @@ plant_node:
   ros__parameters:
     # file holding the secret that signs samples and commands (only its owner may read it); none: messages unsigned, anyone on the domain can command
     auth_key_file: none
+    # SCHED_FIFO priority of every thread of the node (DDS threads too); 0: the normal scheduler (also where the system refuses real-time scheduling: a warning says so); 0 <= value <= 99
+    sched_priority: 0
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0
     # diagnostics levels from what happened over this recent window; 0.1 <= value (s)
@@ -43,6 +45,8 @@ controller_node:
   ros__parameters:
     # file holding the secret that signs samples and commands (only its owner may read it); none: messages unsigned, anyone on the domain can command
     auth_key_file: none
+    # SCHED_FIFO priority of every thread of the node (DDS threads too); 0: the normal scheduler (also where the system refuses real-time scheduling: a warning says so); 0 <= value <= 99
+    sched_priority: 0
     # period of /diagnostics; 0.05 <= value <= 60 (s)
     diagnostics_period_s: 1.0
     # diagnostics levels from what happened over this recent window; 0.1 <= value (s)

@@ -95,7 +95,9 @@ def _stamp_s(msg: JointState) -> float:
 def forge_stamps(a: Attacker, offsets: list[float]) -> dict:
     a.wait_for_samples()
     pub = a.node.create_publisher(JointState, "/tail/sensors", runtime.DATA_QOS)
-    a.spin(1.0)  # matched, and the loop running
+    end = time.monotonic() + 30.0  # matched, and the plant past the oldest forged stamp
+    while _stamp_s(a.newest) < 1.5 - min(offsets, default=0.0) and time.monotonic() < end:
+        a.spin(0.1)
     s = a.newest.header.stamp
     newest_ns = s.sec * 10**9 + s.nanosec
     sent = []

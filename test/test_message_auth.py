@@ -88,3 +88,12 @@ def test_key_files(tmp_path):
         ma.read_key(tmp_path)
     with pytest.raises(ValueError):
         ma.read_key(tmp_path / "missing")
+
+
+def test_another_runs_command_is_refused_by_its_session():
+    auth = ma.MessageAuth(KEY)
+    mine, theirs = ma.new_session(), ma.new_session()
+    data = _signed_command(auth, theirs, 1.0)
+    with pytest.raises(ma.AuthError, match="session"):
+        auth.verify(ma.COMMAND, data, session=mine)
+    assert auth.verify(ma.COMMAND, data, session=theirs) == theirs

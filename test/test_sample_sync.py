@@ -4,12 +4,15 @@ sequence is fed with the controller's own clock; the answers must follow the pla
 
 from __future__ import annotations
 
+import numpy as np
+
 from tail_buffet_ros.nodes.sample_sync import (
     DISCONTINUOUS,
     NEXT,
     REPEAT,
     RESYNC,
     START,
+    Freshness,
     SampleSync,
 )
 
@@ -85,3 +88,22 @@ def test_a_forged_stamp_cannot_hold_the_timeline_once_the_plant_is_quiet():
     _feed(sync, [(k, k * 1e-3) for k in range(10)])
     assert _feed(sync, [(10**6, 0.5)]) == [RESYNC]  # nothing else on the domain then
     assert _feed(sync, [(10, 0.52), (11, 0.521)]) == [RESYNC, NEXT]
+
+
+def test_late_samples_against_the_promptest_of_the_window():
+    """Delivered 0.3 ms after publication as a rule; a backlog repaired after a pause comes
+    0.5 s late, in pieces; a clock offset of 40 ms between two hosts is no lateness."""
+    fresh = Freshness(limit_s=0.01)
+    assert not any(fresh.late(0.0003 + 1e-5 * (k % 3), k * 1e-3) for k in range(100))
+    assert fresh.late(0.5, 0.101) and fresh.late(0.45, 0.102)  # the backlog, in pieces
+    assert not fresh.late(0.0004, 0.103)  # the newest
+    offset = Freshness(limit_s=0.01)
+    assert not any(offset.late(-0.04 + 0.0003, k * 1e-3) for k in range(100))
+    assert offset.late(-0.04 + 0.2, 0.2)
+
+
+def test_the_window_follows_a_slowly_rising_delay():
+    """A clock drifting by 1 ms/s between the hosts: the window (2 s) follows it."""
+    fresh = Freshness(limit_s=0.01, window_s=2.0)
+    late = [fresh.late(0.0003 + 1e-3 * t, t) for t in np.arange(0, 30, 1e-3)]
+    assert not any(late)

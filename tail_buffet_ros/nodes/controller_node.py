@@ -66,6 +66,7 @@ class ControllerNode(Node):
                 "commands",
                 "repeated_samples",
                 "skipped_samples",
+                "late_samples",
                 "lost_samples",
                 "discontinuous_samples",
                 "resyncs",
@@ -78,6 +79,7 @@ class ControllerNode(Node):
             0,
         )
         self.sync = sample_sync.SampleSync(int(round(self.dt * 1e9)), p.max_gap_periods)
+        self.freshness = sample_sync.Freshness(p.max_gap_periods * self.dt)
         self.pending: list[JointState] = []  # samples taken, not yet handled
         self.ramp_left = 0  # samples of the output ramp after a resync still to go
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
@@ -106,17 +108,18 @@ class ControllerNode(Node):
             f"{'on' if self.enabled else 'off'}, watchdog {self.watchdog_s * 1e3:g} ms"
         )
 
-    def _on_sample(self, data: bytes) -> None:
-        self.pending.append(data)  # answered in _answer, newest first: see there
+    def _on_sample(self, data: bytes, info: dict) -> None:
+        self.pending.append((data, info))  # handled in _answer: see there
 
     def _answer(self) -> None:
         """Answer what arrived since the last wait: every valid sample steps the controller
         state in stamp order (a backlog after a pause too, so the state has seen all the data),
-        but only the newest is answered (``skipped_samples``: the others are past their use)."""
+        but only the newest is answered (``skipped_samples``: the others are past their use),
+        and only if it is not late (``late_samples``, :class:`sample_sync.Freshness`)."""
         batch, self.pending = self.pending, []
-        start = time.monotonic()
+        start, wall_ns = time.monotonic(), time.time_ns()
         answer, repeat = None, False
-        for data in batch:
+        for data, info in batch:
             try:
                 msg, session = self.messages.decode(data, message_auth.SAMPLE)
                 y = read_sensors(msg, self.sensor_names)
@@ -146,10 +149,15 @@ class ControllerNode(Node):
                 self._resync(key)
             self.counts["lost_samples"] += lost
             self.counts["samples"] += 1
-            if answer is not None:
-                self.counts["skipped_samples"] += 1
             self.session = session
-            answer, repeat = (key, self._command(key, y)), False
+            command = self._command(key, y)
+            source_ns = info.get("source_timestamp") or wall_ns
+            if self.freshness.late((wall_ns - source_ns) * 1e-9, start):
+                self.counts["late_samples"] += 1  # stepped, but its answer would come too late
+                continue
+            if answer is not None:  # a newer sample supersedes it
+                self.counts["skipped_samples"] += 1
+            answer, repeat = (key, command), False
         if answer is not None:
             key, command = answer
             self.last_command = self.messages.encode(
@@ -267,6 +275,7 @@ class ControllerNode(Node):
             "controller": self.name,
             "rho": self.rho,
             "enabled": self.enabled,
+            "scheduling": getattr(self, "scheduling", "starting"),
             "watchdog": "tripped" if self.tripped else "ok",
             "command_subscribers": self.pub_cmd.get_subscription_count(),
             "rate_hz": self.sample_rate.rate(self.counts["samples"]),
@@ -279,7 +288,7 @@ class ControllerNode(Node):
         level, reasons = self.health.level(
             recent,
             per="samples",
-            rates=("skipped_samples", "lost_samples"),
+            rates=("skipped_samples", "late_samples", "lost_samples"),
             events=(
                 "rejected_samples",
                 "unauthenticated_samples",

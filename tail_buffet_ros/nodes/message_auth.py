@@ -95,10 +95,14 @@ class MessageAuth:
         out[_MAC_AT : _MAC_AT + MAC_CHARS] = mac
         return bytes(out)
 
-    def verify(self, kind: bytes, data: bytes) -> str:
-        """The session of a correctly signed message; AuthError otherwise."""
+    def verify(self, kind: bytes, data: bytes, session: str | None = None) -> str:
+        """The session of a correctly signed message (of ``session`` if given: checked first,
+        before the mac, so a flood of other messages is refused at the cost of a compare);
+        AuthError otherwise."""
         if len(data) < _MAC_AT + MAC_CHARS + 1:
             raise AuthError("unsigned message (too short for a tag)")
+        if session is not None and data[_TAG_AT : _TAG_AT + SESSION_CHARS] != session.encode():
+            raise AuthError("not signed for this run's session")
         (length,) = struct.unpack_from("<I", data, _LENGTH_AT)
         if length != TAG + 1 or data[_MAC_AT - 1] != ord(":"):
             raise AuthError("unsigned message (no session:mac frame_id)")

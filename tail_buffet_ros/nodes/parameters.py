@@ -38,6 +38,13 @@ class LoopParameters:
         "file holding the secret that signs samples and commands (only its owner may read it); "
         f"{NO_KEY}: messages unsigned, anyone on the domain can command",
     )
+    sched_priority: int = param(
+        0,
+        "SCHED_FIFO priority of every thread of the node (DDS threads too); 0: the normal "
+        "scheduler (also where the system refuses real-time scheduling: a warning says so)",
+        lo=0,
+        hi=99,
+    )
     diagnostics_period_s: float = param(1.0, "period of /diagnostics", lo=0.05, hi=60.0, unit="s")
     health_window_s: float = param(
         2.0, "diagnostics levels from what happened over this recent window", lo=0.1, unit="s"

@@ -203,9 +203,7 @@ class PlantNode(Node):
     def _on_command(self, data: bytes, info: dict) -> None:
         received_ns = info.get("received_timestamp") or time.time_ns()
         try:
-            msg, session = self.messages.decode(data, message_auth.COMMAND)
-            if session not in (None, self.session):
-                raise message_auth.AuthError(f"session {session!r} is not this run's")
+            msg, _ = self.messages.decode(data, message_auth.COMMAND, self.session)
             command = read_voltages(msg, self.patch_names)
         except message_auth.AuthError as err:
             self.counts["unauthenticated_commands"] += 1
@@ -313,6 +311,7 @@ class PlantNode(Node):
             "seed": self.seed,
             "delay_samples": self.delay,
             "signed": self.messages.auth is not None,
+            "scheduling": getattr(self, "scheduling", "starting"),
             **c,
             **{f"recent {k}": v for k, v in recent.items()},
             **self.round_trip.summary("round_trip"),

@@ -14,11 +14,18 @@ rules (no ROS here, so they are tested without a graph):
   paused); while the current timeline is live such a stamp is ``discontinuous`` and dropped, so a
   forged old or future stamp cannot reset the controller, nor lock it out: a stamp is never
   refused for good, the next quiet period re-synchronises on whatever the plant publishes.
+
+A sample can also come late although its stamp continues the timeline: a backlog queued while
+the controller was paused, or repaired by reliable DDS after a cut link, arrives in pieces over
+several wake-ups. :class:`Freshness` tells those apart by the sender's source timestamp: a
+sample is late when it took ``limit_s`` longer to be handled than the fastest one of the recent
+window (the window's minimum absorbs a clock offset between two hosts and its drift).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import collections
+from dataclasses import dataclass, field
 
 START, NEXT, REPEAT, RESYNC, DISCONTINUOUS = "start", "next", "repeat", "resync", "discontinuous"
 
@@ -55,3 +62,24 @@ class SampleSync:
     def _accept(self, key: int, now_s: float, action: str, lost: int) -> tuple[str, int]:
         self.last_key, self.last_accepted_s = key, now_s
         return action, lost
+
+
+@dataclass
+class Freshness:
+    """Late samples: handled ``limit_s`` later, after their publication, than the promptest
+    sample of the last ``window_s`` (both on the receiver's wall clock)."""
+
+    limit_s: float
+    window_s: float = 2.0
+    _best: collections.deque = field(default_factory=collections.deque)  # (time, delay) rising
+
+    def late(self, delay_s: float, now_s: float) -> bool:
+        """Record a sample handled ``delay_s`` after its source timestamp, at ``now_s``; True
+        when it is late (a sliding-window minimum: O(1) per sample on average)."""
+        best = self._best
+        while best and best[-1][1] >= delay_s:
+            best.pop()
+        best.append((now_s, delay_s))
+        while now_s - best[0][0] > self.window_s:
+            best.popleft()
+        return delay_s - best[0][1] > self.limit_s

@@ -49,14 +49,19 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0
         raise
 
 
-def probe(env: dict, *args: str, timeout: float = 60.0) -> dict:
-    """Run ``ros_probe.py`` with ``args``; its JSON output."""
+def run_script(script: Path, env: dict, *args: str, timeout: float = 60.0) -> dict:
+    """Run a test script (a probe, an attacker) with ``args``; its JSON output."""
     out = subprocess.run(
-        [sys.executable, str(PROBE), *args],
+        [sys.executable, str(script), *args],
         env=env,
         capture_output=True,
         text=True,
         timeout=timeout,
-        check=True,
     )
+    assert out.returncode == 0, out.stderr[-2000:]
     return json.loads(out.stdout)
+
+
+def probe(env: dict, *args: str, timeout: float = 60.0) -> dict:
+    """Run ``ros_probe.py`` with ``args``; its JSON output."""
+    return run_script(PROBE, env, *args, timeout=timeout)

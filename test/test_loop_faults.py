@@ -7,12 +7,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from ros_helpers import ros_env, start_node, stop
+from ros_helpers import ros_env, run_script, start_node, stop
 from test_nodes import models  # noqa: F401  (the module's model fixture)
 
 from tail_buffet_ros.nodes.message_auth import write_key
@@ -23,16 +21,8 @@ ATTACK = Path(__file__).with_name("ros_attack.py")
 LIMIT_V = 600.0
 
 
-def _attack(env: dict, *args: str, timeout: float = 90.0) -> dict:
-    out = subprocess.run(
-        [sys.executable, str(ATTACK), *args],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    return json.loads(out.stdout)
+def _attack(env: dict, *args: str) -> dict:
+    return run_script(ATTACK, env, *args, timeout=90.0)
 
 
 def _loop(

@@ -103,8 +103,11 @@ def test_realtime_run_at_1khz_switches_control_on(tmp_path):
         tmp_path, ros_env(), "--mode", "realtime", "--open-loop-s", "1.5", "--closed-loop-s", "2.5"
     )
     assert s["messages"]["/tail/sensors"] == 4000 and s["missing_samples"] == 0
-    # Every sample without an answer is one the controller skipped for a newer one it answered.
-    assert s["lost_commands"] <= int(s["diagnostics"]["controller_node"]["skipped_samples"])
+    # A sample without an answer is one the controller skipped for a newer one it answered, or
+    # found too late to answer, or one after its last report (up to 1 s before the plant's).
+    c = {k: int(float(v)) for k, v in s["diagnostics"]["controller_node"].items() if "sampl" in k}
+    assert s["lost_commands"] <= c["skipped_samples"] + c["late_samples"] + 4000 - c["samples"]
+    assert s["lost_commands"] <= 0.02 * 4000
     assert 1.5 <= s["switch_time_s"] < 1.7  # switched through the service at plant time 1.5 s
     rec = read_recording(tmp_path / "sil.mcap")
     span_s = 1e-9 * (rec.sensors.log_ns.max() - rec.sensors.log_ns.min())

@@ -105,25 +105,25 @@ class Recovery:
         }
 
 
+#: The records a recovered file keeps, by opcode.
+_KEPT = {
+    Opcode.HEADER: Header,
+    Opcode.SCHEMA: Schema,
+    Opcode.CHANNEL: Channel,
+    Opcode.MESSAGE: Message,
+    Opcode.CHUNK: Chunk,
+    Opcode.METADATA: Metadata,
+    Opcode.ATTACHMENT: Attachment,
+}
+
+
 def _parse(opcode: int, body: bytes):
     stream = _StrictStream(io.BytesIO(body))
+    kind = _KEPT.get(opcode)
+    if kind is None:
+        return None  # indexes, statistics...: rebuilt by the writer
     try:
-        if opcode == Opcode.HEADER:
-            record = Header.read(stream)
-        elif opcode == Opcode.SCHEMA:
-            record = Schema.read(stream)
-        elif opcode == Opcode.CHANNEL:
-            record = Channel.read(stream)
-        elif opcode == Opcode.MESSAGE:
-            record = Message.read(stream, len(body))
-        elif opcode == Opcode.CHUNK:
-            record = Chunk.read(stream)
-        elif opcode == Opcode.METADATA:
-            record = Metadata.read(stream)
-        elif opcode == Opcode.ATTACHMENT:
-            record = Attachment.read(stream)
-        else:
-            return None  # indexes, statistics...: rebuilt by the writer
+        record = kind.read(stream, len(body)) if kind is Message else kind.read(stream)
     except (EndOfFile, struct.error, UnicodeDecodeError, ValueError) as err:
         raise _Bad(f"malformed {Opcode(opcode).name.lower()} record ({err or 'short'})") from err
     if stream.count > len(body):

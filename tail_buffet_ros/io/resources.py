@@ -73,23 +73,10 @@ def available_memory() -> float | None:
 
 def _grid_counts(config: Any) -> tuple[int, int, np.ndarray]:
     """Element counts (chordwise, spanwise) and the patch-cell mask of the in-plane grid."""
-    from ..structure.mesh import grid_with_breakpoints  # the same grid build_mesh will use
+    from ..structure.mesh import planform_grid  # the same grid build_mesh will use
 
     patches = config.patches
-    xi = grid_with_breakpoints(
-        [v for p in patches for v in (p.chord_start, p.chord_end)],
-        0.0,
-        1.0,
-        config.mesh.n_chord,
-        "mesh.n_chord",
-    )
-    y = grid_with_breakpoints(
-        [v for p in patches for v in (p.y_start, p.y_end)],
-        0.0,
-        config.geometry.span,
-        config.mesh.n_span,
-        "mesh.n_span",
-    )
+    xi, y = planform_grid(config)
     xc, yc = 0.5 * (xi[1:] + xi[:-1]), 0.5 * (y[1:] + y[:-1])
     mask = np.zeros((len(xc), len(yc)), dtype=bool)
     for p in patches:

@@ -84,7 +84,6 @@ class ControllerNode(Node):
         self.ramp_left = 0  # samples of the output ramp after a resync still to go
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
-        self.last_rejection = ""
         self.sample_rate = runtime.RateMeter()
         self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
 
@@ -120,20 +119,12 @@ class ControllerNode(Node):
         start, wall_ns = time.monotonic(), time.time_ns()
         answer, repeat = None, False
         for data, info in batch:
-            try:
-                msg, session = self.messages.decode(data, message_auth.SAMPLE)
-                y = read_sensors(msg, self.sensor_names)
-                key = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                if key < 0:
-                    raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
-            except message_auth.AuthError as err:
-                self.counts["unauthenticated_samples"] += 1
-                self.last_rejection = str(err)
+            received = self.messages.receive(
+                data, message_auth.SAMPLE, self._read_sample, self.counts
+            )
+            if received is None:
                 continue
-            except MessageRejected as err:
-                self.counts["rejected_samples"] += 1
-                self.last_rejection = str(err)
-                continue
+            _, (key, y), session = received
             if self.session not in (None, session) and not self.sync.quiet(start):
                 action, lost = sample_sync.DISCONTINUOUS, 0  # another run's sample, replayed
             else:
@@ -174,6 +165,14 @@ class ControllerNode(Node):
         self.pub_cmd.publish(self.last_command)
         self.counts["commands"] += 1
         self.compute.add(time.monotonic() - start)
+
+    def _read_sample(self, msg: JointState) -> tuple[int, np.ndarray]:
+        """(stamp in ns, sensor velocities) of a sample."""
+        y = read_sensors(msg, self.sensor_names)
+        key = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        if key < 0:
+            raise MessageRejected(f"stamp {key * 1e-9:g} s is before plant time 0")
+        return key, y
 
     def _resync(self, key: int) -> None:
         """A new timeline (link back, plant restarted, controller resumed): the controller
@@ -281,7 +280,7 @@ class ControllerNode(Node):
             "rate_hz": self.sample_rate.rate(self.counts["samples"]),
             **self.counts,
             **self.compute.summary("compute"),
-            "last_rejection": self.last_rejection,
+            "last_rejection": self.messages.last_rejection,
         }
         recent = self.health.recent(self.counts)
         values.update({f"recent {k}": v for k, v in recent.items()})

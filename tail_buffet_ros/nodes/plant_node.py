@@ -42,7 +42,6 @@ from ..simulation.integrate import PlantStepper  # noqa: E402
 from ..simulation.sampled_models import channels, sampled_plant  # noqa: E402
 from . import message_auth, runtime  # noqa: E402
 from .msg_convert import (  # noqa: E402
-    MessageRejected,
     clock_message,
     monitor_message,
     monitor_names,
@@ -106,7 +105,6 @@ class PlantNode(Node):
             ),
             0,
         )
-        self.last_rejection = ""
         self.sample_rate = runtime.RateMeter()
         self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
         self._ready_at: float | None = None  # when the subscriptions were there
@@ -202,17 +200,12 @@ class PlantNode(Node):
     # -- commands ------------------------------------------------------------------------------
     def _on_command(self, data: bytes, info: dict) -> None:
         received_ns = info.get("received_timestamp") or time.time_ns()
-        try:
-            msg, _ = self.messages.decode(data, message_auth.COMMAND, self.session)
-            command = read_voltages(msg, self.patch_names)
-        except message_auth.AuthError as err:
-            self.counts["unauthenticated_commands"] += 1
-            self.last_rejection = str(err)
+        received = self.messages.receive(
+            data, message_auth.COMMAND, self._read_command, self.counts, self.session
+        )
+        if received is None:
             return
-        except MessageRejected as err:
-            self.counts["rejected_commands"] += 1
-            self.last_rejection = str(err)
-            return
+        msg, command, _ = received
         index = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt)
         # Never older than the hold time (a controller's backlog after a pause), never a sample
         # not yet published, never older than the command held.
@@ -230,6 +223,9 @@ class PlantNode(Node):
             self.held, self.held_index = command, index
             return
         self._lockstep_step(command, answered=True)
+
+    def _read_command(self, msg: JointState) -> np.ndarray:
+        return read_voltages(msg, self.patch_names)
 
     def _lockstep_step(self, command: np.ndarray, answered: bool) -> None:
         """Sample k answered (or timed out, with the held command): on to k+1."""
@@ -316,7 +312,7 @@ class PlantNode(Node):
             **{f"recent {k}": v for k, v in recent.items()},
             **self.round_trip.summary("round_trip"),
             **(self.lateness.summary("lateness") if self.params.mode == "realtime" else {}),
-            "last_rejection": self.last_rejection,
+            "last_rejection": self.messages.last_rejection,
         }
         window = f" in the last {self.params.health_window_s:g} s"
         message = ("; ".join(reasons) + window) if reasons else "ok"

@@ -197,6 +197,7 @@ class SignedJointStates:
 
     def __init__(self, node: Node, key_file: str) -> None:
         self.auth = None
+        self.last_rejection = ""  # why the last refused message was refused
         if key_file != NO_KEY:
             try:
                 self.auth = message_auth.MessageAuth(message_auth.read_key(key_file))
@@ -213,6 +214,28 @@ class SignedJointStates:
             return msg
         msg.header.frame_id = message_auth.tag_placeholder(session)
         return self.auth.sign(kind, serialize_message(msg))
+
+    def receive(
+        self,
+        data: bytes,
+        kind: bytes,
+        read: Callable[[JointState], object],
+        counts: dict[str, int],
+        session: str | None = None,
+    ) -> tuple[JointState, object, str | None] | None:
+        """(message, ``read(message)``, its session) of a received message, or None for one
+        refused: counted as ``unauthenticated_<kind>s`` or ``rejected_<kind>s`` in
+        ``counts``, the reason kept in ``last_rejection``."""
+        try:
+            msg, signed_for = self.decode(data, kind, session)
+            return msg, read(msg), signed_for
+        except message_auth.AuthError as err:
+            counts[f"unauthenticated_{kind.decode()}s"] += 1
+            self.last_rejection = str(err)
+        except MessageRejected as err:
+            counts[f"rejected_{kind.decode()}s"] += 1
+            self.last_rejection = str(err)
+        return None
 
     def decode(
         self, data: bytes, kind: bytes, session: str | None = None

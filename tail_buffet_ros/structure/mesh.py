@@ -70,9 +70,9 @@ def grid_with_breakpoints(
     )
 
 
-def build_mesh(config: TailConfig) -> TailMesh:
-    """Mesh the host plate and the patch layer of ``config`` (see module docstring)."""
-    geo, patches = config.geometry, config.patches
+def planform_grid(config: TailConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Chord-fraction and span lines of the in-plane mesh, through every patch edge."""
+    patches = config.patches
     xi = grid_with_breakpoints(
         [v for p in patches for v in (p.chord_start, p.chord_end)],
         0.0,
@@ -83,10 +83,17 @@ def build_mesh(config: TailConfig) -> TailMesh:
     y = grid_with_breakpoints(
         [v for p in patches for v in (p.y_start, p.y_end)],
         0.0,
-        geo.span,
+        config.geometry.span,
         config.mesh.n_span,
         "mesh.n_span",
     )
+    return xi, y
+
+
+def build_mesh(config: TailConfig) -> TailMesh:
+    """Mesh the host plate and the patch layer of ``config`` (see module docstring)."""
+    geo, patches = config.geometry, config.patches
+    xi, y = planform_grid(config)
     t_host = geo.thickness
     z_levels = [-t_host / 2, t_host / 2]
     if patches:

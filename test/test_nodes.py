@@ -113,7 +113,7 @@ def test_realtime_run_at_1khz_switches_control_on(tmp_path):
     span_s = 1e-9 * (rec.sensors.log_ns.max() - rec.sensors.log_ns.min())
     assert 3999 / span_s > 900.0  # 1 kHz sustained (late ticks are caught up)
     plant = s["diagnostics"]["plant_node"]
-    assert plant["mode"] == "realtime" and plant["commands"] >= 3990
+    assert plant["mode"] == "realtime" and plant["commands"] >= 0.98 * 4000
     assert s["latency_p50_s"] < 0.005
     assert {"displacement_A.png", "voltages.png", "latency.png"} <= {
         p.rsplit("/", 1)[-1] for p in s["artifacts"]

@@ -27,6 +27,9 @@ from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, 
 from .analyze_cmd import replay_plots
 
 log = logging.getLogger(__name__)
+#: SCHED_FIFO priority of the loop nodes where permitted: above every normal task (the
+#: recorder, the supervisor, whatever else runs), below the kernel's own real-time threads.
+DEFAULT_PRIORITY = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +55,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed", type=int, default=None, help="noise seed (default: simulation.seed)"
     )
+    parser.add_argument(
+        "--sched-priority",
+        type=int,
+        default=None,
+        metavar="P",
+        help="SCHED_FIFO priority (1-99) of the plant and the controller; 0: normal scheduling "
+        f"(default: {DEFAULT_PRIORITY} where this process may use real-time scheduling, else 0)",
+    )
+
+
+def _fifo_permitted() -> bool:
+    """Whether this process may use SCHED_FIFO (tried on itself and undone)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        return False
+    return True
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -66,6 +87,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--open-loop-s and --closed-loop-s must be >= 0")
     if args.open_loop_s + args.closed_loop_s <= 0:
         raise ValueError("--open-loop-s + --closed-loop-s must be > 0")
+    if args.sched_priority is not None and not 0 <= args.sched_priority <= 99:
+        raise ValueError(f"--sched-priority = {args.sched_priority}; allowed: 0 to 99")
 
 
 def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
@@ -88,6 +111,11 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
         closed_loop_s=args.closed_loop_s,
         controller=controller,
         seed=seed,
+        sched_priority=(
+            args.sched_priority
+            if args.sched_priority is not None
+            else DEFAULT_PRIORITY * _fifo_permitted()
+        ),
         metadata={
             "rate_hz": str(cfg.simulation.rate_hz),
             "settle_s": str(cfg.simulation.settle_s),
@@ -97,6 +125,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
             "config": str(args.config or default_config_path()),
         },
     )
+    plan.metadata["sched_priority"] = str(plan.sched_priority)
     duration = plan.duration_s
     wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * duration
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
@@ -118,6 +147,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "mode": args.mode,
         "controller": controller,
+        "sched_priority": plan.sched_priority,
         # What the design stage predicts (continuous Lyapunov), for comparison with the record.
         "design_rms_open": problem.rms_open,
         "design_rms_closed": tuned.stats.rms_A,

@@ -11,10 +11,11 @@ the same sequence as the offline simulation's block draw.
   the held command, counted). With the tail's
   ``simulation.delay_samples`` = 1 the command answering k is applied over the next sample
   (V_k = command of y_{k-1}), as in ``simulate``; with 0, over the same sample.
-- both: a command answering a sample more than ``command_hold_periods`` periods old is never
-  applied: one arriving that late is stale (a paused controller's backlog), and once the held
-  one is that old zero voltages are applied (counted: ``zeroed_samples``, and the diagnostics
-  say ERROR), as an amplifier's own watchdog would.
+- both: a command answering a sample more than ``command_hold_periods`` periods old (plant
+  samples in lockstep, wall time since the sample's publication in realtime) is never applied:
+  one arriving that late is stale (a paused controller's backlog), and once the held one is
+  that old zero voltages are applied (counted: ``zeroed_samples``, and the diagnostics say
+  ERROR), as an amplifier's own watchdog would.
 - ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
   command has one period to arrive). A command not there in time is a ``missed_command`` (the
   held one applies); a tick later than one period is a ``deadline_miss`` (the next ticks catch
@@ -175,7 +176,7 @@ class PlantNode(Node):
             self._advance(self.held)
 
     def _advance(self, command: np.ndarray) -> None:
-        if self.k - self.held_index > self.max_age:
+        if self._age_periods(self.held_index) > self.max_age:
             command = self.zeros  # the actuators' own watchdog: no fresh command for too long
             self.counts["zeroed_samples"] += 1
         applied, clipped = self.stepper.advance(command, self.rng.standard_normal(self.n_noise))
@@ -209,8 +210,11 @@ class PlantNode(Node):
         index = sample_index(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt)
         # Never older than the hold time (a controller's backlog after a pause), never a sample
         # not yet published, never older than the command held.
-        age = self.k - index
-        fresh = self.started and index > self.held_index and 0 <= age <= self.max_age
+        fresh = (
+            self.started
+            and self.held_index < index <= self.k
+            and self._age_periods(index) <= self.max_age
+        )
         if self.params.mode == "lockstep":  # only the answer to the sample waiting for one
             fresh = fresh and index == self.k and self.waiting_since is not None
         if not fresh:
@@ -223,6 +227,18 @@ class PlantNode(Node):
             self.held, self.held_index = command, index
             return
         self._lockstep_step(command, answered=True)
+
+    def _age_periods(self, index: int) -> float:
+        """How old sample ``index`` is, in periods: of plant samples in lockstep (deterministic),
+        of wall time since its publication in realtime (a burst of catch-up ticks after a late
+        one ages no command)."""
+        if index < 0:  # no command yet: zeros, counted once the start took the hold time
+            return float(self.k + 1)
+        if self.k - index >= RING:
+            return np.inf
+        if self.params.mode == "lockstep":
+            return float(self.k - index)
+        return (time.time_ns() - self.sent[index % RING]) * 1e-9 / self.dt
 
     def _read_command(self, msg: JointState) -> np.ndarray:
         return read_voltages(msg, self.patch_names)

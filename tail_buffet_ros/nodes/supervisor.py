@@ -57,6 +57,7 @@ class SilPlan:
     seed: int
     metadata: dict[str, str] = field(default_factory=dict)
     auth_key_file: Path | None = None  # the key the plant and the controller sign with
+    sched_priority: int = 0  # SCHED_FIFO of the plant and the controller; 0: normal
 
     @property
     def duration_s(self) -> float:
@@ -74,6 +75,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
     common = ["-p", f"tail_config:={plan.tail_config}"]
     if plan.auth_key_file is not None:
         common += ["-p", f"auth_key_file:={plan.auth_key_file}"]
+    common += ["-p", f"sched_priority:={plan.sched_priority}"]
     # YAML single-quoted (quotes doubled): a bare JSON object would parse as a mapping.
     meta = json.dumps({**plan.metadata, "mode": plan.mode, "seed": str(plan.seed)})
     meta = meta.replace("'", "''")

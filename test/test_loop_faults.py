@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 import pytest
-from ros_helpers import ros_env, run_script, start_node, stop
+from ros_helpers import probe, ros_env, run_script, start_node, stop
 from test_nodes import models  # noqa: F401  (the module's model fixture)
 
 from tail_buffet_ros.nodes.message_auth import write_key
@@ -132,4 +132,22 @@ def test_a_flood_of_forged_commands_leaves_the_loop_at_its_rate(tmp_path):
         assert p["scheduling"] == "SCHED_FIFO 50"
     finally:
         for proc in procs:
+            stop(proc)
+
+
+def test_a_dead_controller_raises_the_plant_to_error_and_a_healthy_loop_is_ok(tmp_path):
+    """The measured faults: a healthy realtime run reported WARN (cumulative counters), and a
+    dead controller never raised the plant above WARN."""
+    env, (plant, ctrl) = _loop(tmp_path, signed=True)
+    try:
+        healthy = probe(env, "/tail/sensors", "--wait-for", "plant_node", "--listen", "3.5")
+        assert healthy["plant_node"]["level"] == 0, healthy["plant_node"]["message"]
+        ctrl.kill()
+        ctrl.wait()
+        dead = probe(env, "/tail/sensors", "--wait-for", "plant_node", "--listen", "2.5")
+        p = dead["plant_node"]
+        assert p["level"] == 2 and "zeroed_samples" in p["message"]
+        assert int(p["values"]["recent zeroed_samples"]) > 500  # zeros since the kill
+    finally:
+        for proc in (plant, ctrl):
             stop(proc)

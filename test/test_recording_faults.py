@@ -11,6 +11,7 @@ are built.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -378,9 +379,13 @@ def test_disk_full_ends_sil_with_one_error_line_and_a_recoverable_file(tmp_path,
     line = errors[0]
     print(line)
     prefix = f"tail-buffet: error: recorder_node: disk full writing {disk / 'sil.mcap'} "
-    assert line.startswith(prefix + "(No space left on device); the recording up to plant time")
+    assert line.startswith(
+        prefix + "(No space left on device); at least the recording up to plant time"
+    )
     assert line.endswith("is recoverable with tail-buffet recover")
     assert f"recorder_node: error: {line.split('recorder_node: ', 1)[1]}" in recorder_log
-    # What the recorder said is on disk is what recover finds there.
-    assert f" {recovered.message_count} messages)" in line
+    # What the recorder said is on disk, recover finds there: all of it, and at most the chunk
+    # that was being closed when the write failed (0.1 s: about 400 messages) more.
+    claimed = int(re.search(r" (\d+) messages\)", line).group(1))
+    assert claimed <= recovered.message_count <= claimed + 1000
     assert recovered.messages["/tail/sensors"] > 2000  # the open loop at least

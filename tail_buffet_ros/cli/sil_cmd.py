@@ -22,7 +22,7 @@ from ..analysis.replay import analyze, read_recording
 from ..exceptions import SilError
 from ..io.config import default_config_path
 from ..nodes.message_auth import write_key
-from ..nodes.ros_env import random_domain_id
+from ..nodes.ros_env import fifo_permitted, random_domain_id
 from ..simulation.sampled_models import OUTPUT_CONTROLLERS, sampled_controller, sampled_plant
 from .analyze_cmd import replay_plots
 
@@ -65,16 +65,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _fifo_permitted() -> bool:
-    """Whether this process may use SCHED_FIFO (tried on itself and undone)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (OSError, AttributeError):
-        return False
-    return True
-
-
 def _check(args: argparse.Namespace) -> None:
     if args.no_cache:
         raise ValueError(
@@ -114,7 +104,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
         sched_priority=(
             args.sched_priority
             if args.sched_priority is not None
-            else DEFAULT_PRIORITY * _fifo_permitted()
+            else DEFAULT_PRIORITY * fifo_permitted()
         ),
         metadata={
             "rate_hz": str(cfg.simulation.rate_hz),

@@ -14,8 +14,8 @@ the same sequence as the offline simulation's block draw.
 - both: a command answering a sample more than ``command_hold_periods`` periods old (plant
   samples in lockstep, wall time since the sample's publication in realtime) is never applied:
   one arriving that late is stale (a paused controller's backlog), and once the held one is
-  that old zero voltages are applied (counted: ``zeroed_samples``, and the diagnostics say
-  ERROR), as an amplifier's own watchdog would.
+  that old zero voltages are applied (counted: ``zeroed_samples``; the diagnostics say ERROR
+  while it lasts, WARN for the window after), as an amplifier's own watchdog would.
 - ``realtime``: a steady-clock timer at ``simulation.rate_hz``; always the one-sample delay (the
   command has one period to arrive). A command not there in time is a ``missed_command`` (the
   held one applies); a tick later than one period is a ``deadline_miss`` (the next ticks catch
@@ -84,6 +84,7 @@ class PlantNode(Node):
         self.zeros = np.zeros(len(ch.patches))
         self.held = self.zeros  # latest valid command
         self.held_index = -1  # the sample it answers
+        self.zeroing = False  # the last sample applied zeros (the held command too old)
         self.started = False
         self.waiting_since: float | None = None
         self.sent = np.zeros(RING, dtype=np.int64)  # publish times (ns since the epoch)
@@ -176,7 +177,8 @@ class PlantNode(Node):
             self._advance(self.held)
 
     def _advance(self, command: np.ndarray) -> None:
-        if self._age_periods(self.held_index) > self.max_age:
+        self.zeroing = self._age_periods(self.held_index) > self.max_age
+        if self.zeroing:
             command = self.zeros  # the actuators' own watchdog: no fresh command for too long
             self.counts["zeroed_samples"] += 1
         applied, clipped = self.stepper.advance(command, self.rng.standard_normal(self.n_noise))
@@ -309,11 +311,12 @@ class PlantNode(Node):
             recent,
             per="samples",
             rates=("missed_commands", "lockstep_timeouts", "deadline_misses"),
-            events=("rejected_commands", "unauthenticated_commands", "stalls"),
+            events=("zeroed_samples", "rejected_commands", "unauthenticated_commands", "stalls"),
         )
-        if recent["zeroed_samples"]:  # no fresh command for longer than the hold time
+        if self.zeroing and self.started and not self.done.done():
+            # Now, not in the window: a dead controller, not one late answer.
             level = runtime.ERROR
-            reasons.insert(0, f"zeroed_samples {recent['zeroed_samples']}")
+            reasons.insert(0, "applying zero voltages: no fresh command within the hold time")
         values = {
             "mode": self.params.mode,
             "started": self.started,

@@ -228,9 +228,10 @@ class RecorderNode(Node):
             plant = self._plant_time_on_disk()
             upto = f"{span:.2f} s" if plant is None else f"plant time {plant:.2f} s"
             also = "" if plant is None else f"{span:.2f} s after its first message, "
+            # A lower bound: the chunk being closed when the write failed may be complete too.
             keep = (
-                f"the recording up to {upto} ({also}{log.flushed_messages} messages) is "
-                "recoverable with tail-buffet recover"
+                f"at least the recording up to {upto} ({also}{log.flushed_messages} messages) "
+                "is recoverable with tail-buffet recover"
             )
             if finishing and log.flushed_messages == sum(log.counts.values()):
                 keep = f"every message is on disk but not the summary: {keep}"

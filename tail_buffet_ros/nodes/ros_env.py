@@ -38,3 +38,14 @@ def private_environment() -> dict[str, str]:
     env["ROS_DOMAIN_ID"] = random_domain_id()
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; it would override the range
     return env
+
+
+def fifo_permitted() -> bool:
+    """Whether this process may use SCHED_FIFO (tried on itself and undone): root, or
+    CAP_SYS_NICE, or an RLIMIT_RTPRIO above 0."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):  # AttributeError: no sched_* on this platform
+        return False
+    return True

@@ -318,9 +318,10 @@ class HealthWindow:
         self.window_s, self.warn, self.error = window_s, warn_fraction, error_fraction
         self._marks: collections.deque = collections.deque()
 
-    def recent(self, counts: dict[str, int]) -> dict[str, int]:
-        """Record ``counts`` (running totals) now; their increments over the window."""
-        now = time.monotonic()
+    def recent(self, counts: dict[str, int], now: float | None = None) -> dict[str, int]:
+        """Record ``counts`` (running totals) at ``now`` (default: the steady clock); their
+        increments over the window."""
+        now = time.monotonic() if now is None else now
         self._marks.append((now, dict(counts)))
         while len(self._marks) > 2 and now - self._marks[1][0] >= self.window_s:
             self._marks.popleft()

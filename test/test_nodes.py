@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
+from mcap_ros2.reader import read_ros2_messages
 from ros_helpers import probe, ros_env, start_node, stop
 
 from tail_buffet_ros.analysis.replay import read_recording
@@ -50,6 +51,31 @@ def _sil(tmp_path, env, *args: str) -> dict:
     )
     assert out.returncode == 0, out.stderr[-3000:]
     return json.loads(out.stdout)
+
+
+def _decoded(path: Path, topic: str, field: str) -> np.ndarray:
+    """``field`` of every message of ``topic``, the first of each stamp, in stamp order."""
+    rows = {}
+    for m in read_ros2_messages(str(path), topics=[topic]):
+        stamp = m.ros_msg.header.stamp
+        rows.setdefault(stamp.sec * 10**9 + stamp.nanosec, list(getattr(m.ros_msg, field)))
+    return np.array([rows[k] for k in sorted(rows)])
+
+
+def test_lockstep_commands_never_exceed_the_rating(tmp_path, models):
+    """The controller clamps what it publishes (the plant's clamp is not the actuators'
+    protection): the recorded commands are the sampled controller's answers to the recorded
+    samples, clipped to the limit, and the gains did ask for more here."""
+    cfg, _, dctrl = models
+    _sil(tmp_path, ros_env(), "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "12")
+    ys = _decoded(tmp_path / "sil.mcap", "/tail/sensors", "velocity")
+    commands = _decoded(tmp_path / "sil.mcap", "/tail/voltage_cmd", "effort")
+    ctrl, limit = ControllerStepper(dctrl), cfg.control.voltage_limit
+    wanted = np.array([ctrl.command(y) for y in ys])
+    assert np.max(np.abs(wanted)) > limit
+    n = min(len(commands), len(wanted))
+    assert n >= len(ys) - 1
+    np.testing.assert_allclose(commands[:n], np.clip(wanted[:n], -limit, limit), atol=1e-9 * limit)
 
 
 def test_lockstep_run_equals_the_offline_simulation(tmp_path, models):

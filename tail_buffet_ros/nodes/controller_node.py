@@ -54,6 +54,7 @@ class ControllerNode(Node):
         ch = channels(cfg)
         self.sensor_names, self.patch_names = ch.sensors, ch.patches
         self.zeros = np.zeros(len(ch.patches))
+        self.limit = cfg.control.voltage_limit  # the actuators' rating (V)
         self.dt = 1.0 / cfg.simulation.rate_hz
         self.enabled = p.enabled
         self.watchdog_s = p.watchdog_periods * self.dt
@@ -73,6 +74,7 @@ class ControllerNode(Node):
                 "rejected_samples",
                 "unauthenticated_samples",
                 "refused_requests",
+                "clamped_commands",
                 "watchdog_trips",
                 "zero_commands",
             ),
@@ -197,7 +199,11 @@ class ControllerNode(Node):
             ramp = self.params.resync_ramp_periods
             command = command * ((ramp - self.ramp_left + 1) / (ramp + 1))
             self.ramp_left -= 1
-        return command
+        # Actuator safety is not the plant's job: nothing beyond the rating leaves this node.
+        # (The state update does not see it yet: anti-windup is issue 11.)
+        clamped = np.clip(command, -self.limit, self.limit)
+        self.counts["clamped_commands"] += int(np.any(clamped != command))
+        return clamped
 
     def poll(self) -> float:
         """Wait for samples and requests until the next housekeeping; do it when due."""

@@ -119,9 +119,12 @@ def write_recording(path, metadata: dict[str, str] | None = None, n: int = N) ->
 def _write_oddities(log: McapLog, z: np.ndarray, V: np.ndarray, t: np.ndarray) -> None:
     """Watchdog zeros, malformed messages and three rounds of diagnostics."""
     end = T0_NS + N * LOG_STEP_NS
-    for k in (1000, 2000, 3000):  # the watchdog's zeros, stamped between samples
+    for k in (1000, 2000, 3000):  # commands stamped between samples: anomalies
         cmd = voltages_message(PATCHES, np.zeros(9), *stamp_of((k + 0.5) / RATE))
         log.write("/tail/voltage_cmd", serialize_message(cmd), end)
+    for wall in (end, end + LOG_STEP_NS):  # the watchdog's zeros, stamped with its own clock
+        cmd = voltages_message(PATCHES, np.zeros(9), *divmod(wall, 10**9))
+        log.write("/tail/voltage_cmd", serialize_message(cmd), wall)
     bad_monitor = _monitor(z[10], V[10], t[10])
     bad_monitor.position = list(bad_monitor.position)[:9]  # 9 positions for 10 names
     log.write("/tail/monitor", serialize_message(bad_monitor), end)
@@ -136,7 +139,15 @@ def _write_oddities(log: McapLog, z: np.ndarray, V: np.ndarray, t: np.ndarray) -
             "controller_node": (DiagnosticStatus.OK, {"watchdog": "ok", "rejected_samples": "0"}),
         },
         {
-            "plant_node": (DiagnosticStatus.OK, {"deadline_misses": "5", "mode": "lockstep"}),
+            "plant_node": (
+                DiagnosticStatus.OK,
+                {
+                    "deadline_misses": "5",
+                    "mode": "lockstep",
+                    "samples": "4000",
+                    "missed_commands": "10",
+                },
+            ),
             "controller_node": (
                 DiagnosticStatus.WARN,
                 {"watchdog": "tripped", "round_trip_p50_s": "nan"},
@@ -202,20 +213,27 @@ def test_latency_losses_and_counts(summary):
     assert summary["lost_commands"] == len(LOST)
     assert summary["missing_samples"] == len(GAP)
     assert summary["duplicate_commands"] == len(REPEATED)
-    assert summary["unmatched_commands"] == 3
+    assert summary["unmatched_commands"] == 3 and summary["watchdog_commands"] == 2
+    assert summary["stale_tick_fraction"] == pytest.approx(10 / 4000)
+    assert summary["deadline_miss_fraction"] == pytest.approx(5 / 4000)
     assert summary["skipped_messages"] == 4
     assert summary["messages"] == {
         "/clock": 10,
         "/diagnostics": 5,
         "/tail/monitor": N + 1,
         "/tail/sensors": N - len(GAP) + 1,
-        "/tail/voltage_cmd": m + len(REPEATED) + 3 + 2,
+        "/tail/voltage_cmd": m + len(REPEATED) + 3 + 2 + 2,
     }
 
 
 def test_diagnostics_and_metadata(summary):
     assert summary["diagnostics"] == {
-        "plant_node": {"deadline_misses": 5.0, "mode": "lockstep"},
+        "plant_node": {
+            "deadline_misses": 5.0,
+            "mode": "lockstep",
+            "samples": 4000.0,
+            "missed_commands": 10.0,
+        },
         "controller_node": {"watchdog": "tripped", "round_trip_p50_s": "nan"},  # NaN: kept text
     }
     assert summary["diagnostic_status"]["controller_node"] == {

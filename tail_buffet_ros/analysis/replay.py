@@ -389,14 +389,20 @@ def missing_samples(stamps_ns: np.ndarray, rate_hz: float) -> int:
     return int(k[-1] - k[0] + 1 - k.size)
 
 
+#: Commands stamped this far past the last sample answer none of the run's samples.
+WATCHDOG_MARGIN_NS = 1_000_000_000
+
+
 def command_matching(sensors: Stamped, commands: Stamped) -> dict[str, Any]:
     """Commands against the sensor samples they answer (matched by exact stamp).
 
     Returns ``latencies_s``: for each answered sample, log time of its first command minus log
     time of the sample (both as the recorder saw them: a round trip through the controller);
     ``lost``: samples without a command, except the last END_MARGIN_SAMPLES; ``duplicates``:
-    further commands for an answered sample; ``unmatched``: commands whose stamp is no sensor
-    sample (e.g. the watchdog's zeros, stamped with the controller's clock).
+    further commands for an answered sample (re-sent answers); ``watchdog``: commands stamped
+    outside the span of the samples' stamps (the watchdog's zeros, stamped with the controller's
+    own clock, answer no sample); ``unmatched``: the others whose stamp is no sensor sample
+    (anomalies).
     """
     s_idx = first_per_stamp(sensors.stamps_ns, sensors.log_ns)
     c_idx = first_per_stamp(commands.stamps_ns, commands.log_ns)
@@ -405,12 +411,38 @@ def command_matching(sensors: Stamped, commands: Stamped) -> dict[str, Any]:
     latencies = (commands.log_ns[c_idx[i_c]] - sensors.log_ns[s_idx[i_s]]) * 1e-9
     answered = np.isin(commands.stamps_ns, s_stamps)
     considered = s_stamps[: max(len(s_stamps) - END_MARGIN_SAMPLES, 0)]
+    if s_stamps.size:
+        outside = (commands.stamps_ns < s_stamps.min()) | (
+            commands.stamps_ns > s_stamps.max() + WATCHDOG_MARGIN_NS
+        )
+    else:
+        outside = np.ones(commands.stamps_ns.shape, dtype=bool)
     return {
         "latencies_s": latencies,
         "lost": int(np.count_nonzero(~np.isin(considered, c_stamps))),
         "duplicates": int(np.count_nonzero(answered) - i_c.size),
-        "unmatched": int(np.count_nonzero(~answered)),
+        "watchdog": int(np.count_nonzero(~answered & outside)),
+        "unmatched": int(np.count_nonzero(~answered & ~outside)),
     }
+
+
+def plant_fractions(plant: dict[str, Any]) -> dict[str, float | None]:
+    """The plant's stale-command ticks (the previous command applied) and deadline misses as
+    fractions of its samples, from its last diagnostics (None where it did not report them)."""
+    try:
+        n = float(plant["samples"])
+    except (KeyError, TypeError, ValueError):
+        n = 0.0
+    out = {}
+    for key, counter in (
+        ("stale_tick_fraction", "missed_commands"),
+        ("deadline_miss_fraction", "deadline_misses"),
+    ):
+        try:
+            out[key] = float(plant[counter]) / n if n > 0 else None
+        except (KeyError, TypeError, ValueError):
+            out[key] = None
+    return out
 
 
 def welch_segments(
@@ -497,7 +529,9 @@ def analyze(rec: Recording, settle_s: float, switch_s: float | None = None) -> A
         "lost_commands": cmd["lost"] if has_sensors else None,
         "missing_samples": missing_samples(rec.sensors.stamps_ns, rate) if has_sensors else None,
         "duplicate_commands": cmd["duplicates"],
+        "watchdog_commands": cmd["watchdog"],
         "unmatched_commands": cmd["unmatched"],
+        **plant_fractions(rec.diagnostics.get("plant_node", {})),
         "messages": dict(sorted(rec.messages.items())),
         "skipped_messages": int(sum(rec.skipped.values())),
         "diagnostics": rec.diagnostics,

@@ -82,7 +82,9 @@ class ControllerNode(Node):
         )
         self.sync = sample_sync.SampleSync(int(round(self.dt * 1e9)), p.max_gap_periods)
         self.freshness = sample_sync.Freshness(p.max_gap_periods * self.dt)
-        self.pending: list[JointState] = []  # samples taken, not yet handled
+        self.pending: list[tuple[bytes, dict]] = []  # samples taken (raw, info), not handled
+        self.stepped: tuple[int, np.ndarray] | None = None  # the last sample stepped, answer
+        self.answered_key: int | None = None  # the stamp of the last answer published
         self.ramp_left = 0  # samples of the output ramp after a resync still to go
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
@@ -143,16 +145,19 @@ class ControllerNode(Node):
             self.counts["lost_samples"] += lost
             self.counts["samples"] += 1
             self.session = session
-            command = self._command(key, y)
+            self.stepped = (key, self._command(key, y))
             source_ns = info.get("source_timestamp") or wall_ns
             if self.freshness.late((wall_ns - source_ns) * 1e-9, start):
                 self.counts["late_samples"] += 1  # stepped, but its answer would come too late
                 continue
             if answer is not None:  # a newer sample supersedes it
                 self.counts["skipped_samples"] += 1
-            answer, repeat = (key, command), False
+            answer, repeat = self.stepped, False
+        if answer is None and repeat and self.stepped and self.stepped[0] != self.answered_key:
+            answer = self.stepped  # re-sent (lockstep) after it came late: answered now
         if answer is not None:
             key, command = answer
+            self.answered_key = key
             self.last_command = self.messages.encode(
                 voltages_message(self.patch_names, command, *divmod(key, 10**9)),
                 message_auth.COMMAND,

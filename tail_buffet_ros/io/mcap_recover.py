@@ -234,23 +234,23 @@ def _stage(records: list, out: _Output) -> list:
     """Check the records of one top-level record (a chunk: several) against what is known;
     the actions to apply (all or none)."""
     actions, schemas, channels = [], dict(out.schema_keys), dict(out.channel_keys)
+
+    def define(table: dict, what: str, r, key: tuple) -> None:
+        """A schema or channel: new (kept), repeated (dropped) or redefined (an error)."""
+        if r.id in table and table[r.id] != key:
+            raise _Bad(f"{what} {r.id} redefined differently")
+        if r.id not in table:
+            table[r.id] = key
+            actions.append(r)
+
     for r in records:
         if isinstance(r, Schema):
-            key = (r.name, r.encoding, r.data)
-            if r.id in schemas and schemas[r.id] != key:
-                raise _Bad(f"schema {r.id} redefined differently")
-            if r.id not in schemas:
-                schemas[r.id] = key
-                actions.append(r)
+            define(schemas, "schema", r, (r.name, r.encoding, r.data))
         elif isinstance(r, Channel):
-            key = (r.topic, r.message_encoding, r.schema_id, tuple(sorted(r.metadata.items())))
             if r.schema_id != 0 and r.schema_id not in schemas:
                 raise _Bad(f"channel {r.id} uses schema {r.schema_id}, not defined before it")
-            if r.id in channels and channels[r.id] != key:
-                raise _Bad(f"channel {r.id} redefined differently")
-            if r.id not in channels:
-                channels[r.id] = key
-                actions.append(r)
+            key = (r.topic, r.message_encoding, r.schema_id, tuple(sorted(r.metadata.items())))
+            define(channels, "channel", r, key)
         elif isinstance(r, Message):
             if r.channel_id not in channels:
                 raise _Bad(f"message on channel {r.channel_id}, not defined before it")

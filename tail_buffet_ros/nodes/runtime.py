@@ -334,13 +334,14 @@ class HealthWindow:
         """(level, what raised it): ``rates`` as fractions of ``recent[per]`` against the
         warn and error fractions, any of ``events`` a WARN."""
         n = max(recent.get(per, 0), 1)
-        errors = [f"{k} {recent[k] / n:.1%}" for k in rates if recent[k] > self.error * n]
-        warns = [f"{k} {recent[k] / n:.1%}" for k in rates if self.warn * n < recent[k]]
-        warns = [w for w in warns if w not in errors] + [
-            f"{k} {recent[k]}" for k in events if recent[k]
-        ]
-        reasons = errors + warns
-        return (ERROR if errors else WARN if warns else OK), reasons
+        errors, warns = [], []
+        for k in rates:
+            if recent[k] > self.warn * n:
+                (errors if recent[k] > self.error * n else warns).append(
+                    f"{k} {recent[k] / n:.1%}"
+                )
+        warns += [f"{k} {recent[k]}" for k in events if recent[k]]
+        return (ERROR if errors else WARN if warns else OK), errors + warns
 
 
 def flush(node: Node, timeout_s: float = 1.0) -> None:

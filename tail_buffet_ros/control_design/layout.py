@@ -49,7 +49,7 @@ from .tuning import tune
 log = logging.getLogger(__name__)
 
 FACES = LAYOUT_FACES
-SCREEN_REFINE = 8  # bisection steps of the LQR bound (0.4 % of rho: the bound to 0.1 %)
+SCREEN_TOLERANCE = 2e-3  # the LQR bound's voltage boundary to 0.2 % (its reduction to 0.05 %)
 
 
 @dataclass(frozen=True)
@@ -209,10 +209,10 @@ def _lqr_bound(cfg: TailConfig, problem) -> float | None:
         problem.plant,
         "lqr",
         c.voltage_limit,
-        c.rho_grid.values()[::2],  # every other weight: the bisection finds the boundary
+        c.rho_grid.values()[::2],  # every other weight: the root-finder finds the boundary
         c.sensor_noise,
         rms_open,
-        refine=SCREEN_REFINE,
+        tolerance=SCREEN_TOLERANCE,
         evaluate=evaluate,
     )
     return float(tuned.reduction) if tuned.feasible else None

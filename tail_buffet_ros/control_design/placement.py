@@ -53,6 +53,10 @@ class PlacementStep:
     candidates: list[tuple[tuple[float, float], float]]
 
 
+#: The voltage boundary to 1 %: enough to rank sensor positions.
+PLACEMENT_TOLERANCE = 1e-2
+
+
 def reduction_with(
     problem: ControlProblem, config: TailConfig, xy: np.ndarray, rho_grid: np.ndarray
 ) -> float:
@@ -65,7 +69,7 @@ def reduction_with(
         rho_grid,
         config.control.sensor_noise,
         problem.rms_open,
-        refine=6,
+        tolerance=PLACEMENT_TOLERANCE,
     )
     return float(tuned.reduction) if tuned.feasible else float("nan")
 

@@ -50,6 +50,26 @@ from .registry import controller_kind
 
 log = logging.getLogger(__name__)
 
+#: Filter gains by (ids of the plant's A, B_u, B_w, C_y; what else defines them) -> (those arrays,
+#: gain): a Kalman filter does not depend on rho, and the tuner designs tens of controllers on
+#: one plant. The stored arrays keep their ids from being reused; a few plants are kept.
+_FILTER_GAINS: dict[tuple, tuple[tuple, np.ndarray]] = {}
+_FILTER_PLANTS = 8
+
+
+def _filter_gain(plant: Plant, key: tuple, solve) -> np.ndarray:
+    """``solve()``'s filter gain of ``plant``, solved once per plant and ``key``."""
+    arrays = (plant.A, plant.B_u, plant.B_w, plant.C_y)
+    k = (*map(id, arrays), *key)
+    hit = _FILTER_GAINS.get(k)
+    if hit is not None and all(a is b for a, b in zip(hit[0], arrays)):
+        return hit[1]
+    if len(_FILTER_GAINS) >= _FILTER_PLANTS:
+        _FILTER_GAINS.pop(next(iter(_FILTER_GAINS)))
+    gain = solve()
+    _FILTER_GAINS[k] = (arrays, gain)
+    return gain
+
 
 @dataclass(frozen=True)
 class Controller:
@@ -141,15 +161,40 @@ def is_stable(A: np.ndarray) -> bool:
     return bool(np.all(np.linalg.eigvals(A).real < 0))
 
 
-def lq_cost(plant: Plant, K: np.ndarray, rho: float, C: np.ndarray | None = None) -> float:
-    """J = trace(P B_w B_w^T) of V = -K C x (inf if unstable)."""
+def _stable_covariance(A: np.ndarray, Q: np.ndarray) -> np.ndarray | None:
+    """X of A X + X A^T + Q = 0 if A is stable, else None, from one real Schur form.
+
+    scipy's solve_continuous_lyapunov (Bartels-Stewart: Schur, then LAPACK's trsyl) written
+    out so that the same Schur form also gives the stability test (its diagonal holds the
+    eigenvalues' real parts) instead of a second eigenvalue solve: the sof iteration makes
+    thousands of these."""
+    T, U = scipy.linalg.schur(A, output="real")
+    if not np.all(np.diag(T) < 0):
+        return None
+    (trsyl,) = scipy.linalg.get_lapack_funcs(("trsyl",), (T,))
+    Y, scale, info = trsyl(T, T, -(U.T @ Q @ U), tranb="T")
+    if info < 0:
+        raise np.linalg.LinAlgError(f"trsyl: illegal argument {-info}")
+    X = U @ (Y * scale) @ U.T
+    return 0.5 * (X + X.T)
+
+
+def _lq_cost(
+    plant: Plant, K: np.ndarray, rho, C: np.ndarray | None = None
+) -> tuple[float, np.ndarray | None]:
+    """(J, X) of V = -K C x: J = trace(Q X) + trace(R K C X C^T K^T) with X the closed loop's
+    state covariance under the buffet excitation; (inf, None) if unstable."""
     C = plant.C_y if C is None else C
     Q, R = weights(plant, rho)
-    Acl = plant.A - plant.B_u @ K @ C
-    if not is_stable(Acl):
-        return np.inf
-    X = _lyap(Acl, plant.B_w @ plant.B_w.T)
-    return float(np.trace(Q @ X) + np.trace(R @ K @ C @ X @ C.T @ K.T))
+    X = _stable_covariance(plant.A - plant.B_u @ K @ C, plant.B_w @ plant.B_w.T)
+    if X is None:
+        return np.inf, None
+    return float(np.trace(Q @ X) + np.trace(R @ K @ C @ X @ C.T @ K.T)), X
+
+
+def lq_cost(plant: Plant, K: np.ndarray, rho: float, C: np.ndarray | None = None) -> float:
+    """J = trace(P B_w B_w^T) of V = -K C x (inf if unstable)."""
+    return _lq_cost(plant, K, rho, C)[0]
 
 
 def sof_gain(
@@ -161,25 +206,23 @@ def sof_gain(
       A_c^T P + P A_c + Q + C^T K^T R K C = 0,  A_c L + L A_c^T + X0 = 0,
       K = R^-1 B^T P L C^T (C L C^T)^-1,         A_c = A - B K C.
     Each step moves towards the K of the third condition by the largest fraction (halving from 1)
-    that keeps A_c stable and lowers J.
+    that keeps A_c stable and lowers J; L is the covariance of the cost's own evaluation.
     """
     A, B, C = plant.A, plant.B_u, plant.C_y
     Q, R = weights(plant, rho)
-    X0 = plant.B_w @ plant.B_w.T
     K = K0.copy()
-    J = lq_cost(plant, K, rho)
-    if not np.isfinite(J):
+    J, L = _lq_cost(plant, K, rho)
+    if L is None:
         raise ValueError("sof: the starting gain does not stabilise the plant")
     Rinv = np.linalg.inv(R)
     for _ in range(max_iter):
         Ac = A - B @ K @ C
         P = _lyap(Ac.T, Q + C.T @ K.T @ R @ K @ C)
-        L = _lyap(Ac, X0)
         target = Rinv @ B.T @ P @ L @ C.T @ np.linalg.inv(C @ L @ C.T)
         step, improved = 1.0, False
         while step > 1e-4:
             trial = K + step * (target - K)
-            J_trial = lq_cost(plant, trial, rho)
+            J_trial, L_trial = _lq_cost(plant, trial, rho)
             if J_trial < J:
                 improved = True
                 break
@@ -187,7 +230,7 @@ def sof_gain(
         if not improved:
             break
         converged = (J - J_trial) < tol * J
-        K, J = trial, J_trial
+        K, J, L = trial, J_trial, L_trial
         if converged:
             break
     return K
@@ -222,10 +265,19 @@ def lqg_controller(plant: Plant, rho: float, options: DesignOptions) -> Controll
     sensor_noise, hsv_tolerance = options.sensor_noise, options.hsv_tolerance
     F, _ = lqr_gain(plant, rho)
     n_y = plant.C_y.shape[0]
-    L, _, _ = control.lqe(
-        plant.A, plant.B_w, plant.C_y, np.eye(plant.B_w.shape[1]), sensor_noise * np.eye(n_y)
+    L = _filter_gain(
+        plant,
+        ("lqe", sensor_noise),
+        lambda: np.asarray(
+            control.lqe(
+                plant.A,
+                plant.B_w,
+                plant.C_y,
+                np.eye(plant.B_w.shape[1]),
+                sensor_noise * np.eye(n_y),
+            )[0]
+        ),
     )
-    L = np.asarray(L)
     Ac = plant.A - plant.B_u @ F - L @ plant.C_y
     Dc = np.zeros((F.shape[0], n_y))
     if hsv_tolerance > 0 and is_stable(Ac):
@@ -314,8 +366,12 @@ def discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Contro
     K = _dlqr(A, B, Q, R)
     C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], A.shape[0] - plant.n_states))])
     Rv = (sensor_noise / sampling.dt) * np.eye(C.shape[0])
-    P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
-    M = np.linalg.solve(C @ P @ C.T + Rv, C @ P).T
+
+    def kalman() -> np.ndarray:
+        P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
+        return np.linalg.solve(C @ P @ C.T + Rv, C @ P).T
+
+    M = _filter_gain(plant, ("dlqe", sensor_noise, sampling), kalman)
     closed = A - B @ K
     filtered = np.eye(A.shape[0]) - M @ C
     return Controller(

@@ -1,10 +1,11 @@
 """Weight tuning: the largest rms reduction at A whose 3-sigma voltage stays within the limit.
 
 The paper chose R-bar and Q-bar by trial and error. Here Q = C_A^T C_A and R = rho I, and rho is
-swept on a log grid from light to heavy control: each design is evaluated exactly (Lyapunov), the
-trade-off curve (reduction against rms voltage) is kept, and the feasible design (stable, 3 sigma
-of every patch voltage <= the limit) with the largest reduction is refined by bisection on log rho
-towards the voltage boundary. The ``sof`` iteration is continued from the previous, lighter design.
+swept on a log grid from light to heavy control, each design evaluated exactly (Lyapunov), up to
+the first design over the limit; the voltage boundary (3 sigma of the largest patch voltage at
+the limit), where the reduction is largest since both grow with the control, is then found by a
+root-finder on the smooth, falling curve log(3 sigma V) against log rho (:func:`tune`). The
+``sof`` iteration is continued from the previous, lighter design.
 
 Per-patch budgets (:func:`spend_budgets`): R = rho diag(s), every patch's weight lowered where its
 3-sigma voltage is under the limit, s_i <- s_i (3 sigma_i / limit)^(1/2), with rho re-set to the
@@ -137,6 +138,18 @@ def _designed(plant, name, rho, rms_open, evaluate, **design_kw) -> tuple | None
     return ctrl, st, reduction(rms_open, st.rms_A) if st.stable else np.nan
 
 
+#: Sweep skipping: from a design at (rho, V) the sweep goes on at the heaviest grid weight
+#: above rho V / (SKIP_MARGIN limit). The largest voltage grows at most about as 1/rho (light
+#: control: K = R^-1 B^T P with P nearly fixed; heavier, more slowly), so the weights skipped
+#: keep V below SKIP_MARGIN of the limit: none of them can be the best feasible design.
+SKIP_MARGIN = 0.5
+#: The boundary refinement stops once the feasible design's largest 3 sigma voltage is within
+#: this fraction below the limit (the reduction then within about 0.02 % of the boundary's here:
+#: it grows as about 0.2 log V there), or after REFINE_STEPS designs.
+BOUNDARY_TOLERANCE = 5e-4
+REFINE_STEPS = 16
+
+
 def tune(
     plant: Plant,
     name: str,
@@ -144,60 +157,100 @@ def tune(
     rho_grid: np.ndarray,
     sensor_noise: float,
     rms_open: float,
-    refine: int = 12,
+    tolerance: float = BOUNDARY_TOLERANCE,
     hsv_tolerance: float = 0.0,
     evaluate: Evaluate = continuous,
     sampling: Sampling | None = None,
 ) -> Tuned:
-    """Sweep ``rho_grid`` (descending = more control) and refine the best feasible design, each
+    """The feasible design of ``rho_grid``'s range with the largest reduction, each design
     judged by ``evaluate`` against ``rms_open`` (the same loop's open-loop rms at A);
-    ``sampling``: the loop the designs are for (:func:`synthesis.design`)."""
+    ``sampling``: the loop the designs are for (:func:`synthesis.design`).
+
+    The grid is swept from the lightest control (:data:`SKIP_MARGIN` skips the weights far from
+    the limit) up to the first design that fails it (over the limit, unstable or not designed);
+    the voltage boundary between the last feasible weight and that one is then found by
+    regula falsi (Illinois) on log(3 sigma V / limit) against log rho, bisection where the
+    heavier end is unstable, to ``tolerance`` below the limit (:data:`BOUNDARY_TOLERANCE`).
+    ``Tuned.curve`` holds every design made, lightest first.
+    """
     kind = controller_kind(name)
     kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
+    curve: list[TradeoffPoint] = []
 
     def attempt(rho: float, start: np.ndarray | None = None) -> tuple | None:
-        return _designed(plant, name, rho, rms_open, evaluate, start=start, **kw)
+        t = _designed(plant, name, rho, rms_open, evaluate, start=start, **kw)
+        if t is None:
+            curve.append(TradeoffPoint(rho, False, np.nan, np.nan))
+        else:
+            curve.append(TradeoffPoint(rho, t[1].stable, t[2], t[1].max_rms_V))
+        return t
 
-    def feasible(t: tuple | None) -> bool:
-        return t is not None and t[1].stable and t[1].max_3sigma_V <= voltage_limit
+    def excess(t: tuple | None) -> float | None:
+        """log(3 sigma max V / limit) of a stable design (> 0: over the limit), else None."""
+        if t is None or not t[1].stable:
+            return None
+        return float(np.log(t[1].max_3sigma_V / voltage_limit))
 
-    curve, best, start = [], None, None
     rhos = np.sort(rho_grid)[::-1]
-    for rho in rhos:
-        t = attempt(float(rho), start)
-        if t is None:
-            curve.append(TradeoffPoint(float(rho), False, np.nan, np.nan))
-            continue
-        ctrl, st, red = t
-        curve.append(TradeoffPoint(float(rho), st.stable, red, st.max_rms_V))
-        if st.stable and kind.warm_start:
-            start = ctrl.K  # the next, heavier design continues from this one
-        if feasible(t) and (best is None or red > best[2]):
-            best = t
+    best = over = start = None
+    i = 0
+    while i < len(rhos):
+        t = attempt(float(rhos[i]), start)
+        f = excess(t)
+        if f is None or f > 0:
+            over = t, float(rhos[i]), f
+            break
+        best = t
+        if kind.warm_start:
+            start = t[0].K  # the next, heavier design continues from this one
+        reach = rhos[i] * t[1].max_3sigma_V / (SKIP_MARGIN * voltage_limit)
+        i = max(i + 1, int(np.searchsorted(-rhos, -reach, side="right")) - 1)
     if best is None:  # the lightest design, reported as not meeting the limit
-        t = attempt(float(rhos[0]))
-        if t is None:
-            raise ValueError(f"controller {name!r}: the design failed at every weight")
-        return Tuned(*t, curve, False, rms_open=rms_open)
-    # Bisection between the best feasible rho and the next heavier-control grid point.
-    ctrl, st, red = best
-    lo = ctrl.rho
-    heavier = [r for r in rhos if r < lo]
-    if heavier and kind.weighted:
-        hi = heavier[0]
-        for _ in range(refine):
-            mid = float(np.sqrt(lo * hi))
-            t = attempt(mid, ctrl.K if kind.warm_start else None)
-            if feasible(t) and t[2] >= red:
-                (ctrl, st, red), lo = t, mid
-            else:
-                hi = mid
-    return Tuned(ctrl, st, red, curve, True, rms_open=rms_open)
+        if over[0] is None:
+            raise ValueError(f"controller {name!r}: the design failed at the lightest weight")
+        return Tuned(*over[0], _by_weight(curve), False, rms_open=rms_open)
+    if over is not None and kind.weighted:
+        best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
+    return Tuned(*best, _by_weight(curve), True, rms_open=rms_open)
+
+
+def _refined(attempt, excess, best, over, tolerance, warm_start) -> tuple:
+    """The voltage boundary between the feasible design ``best`` and ``over`` = (design or
+    None, rho, excess or None) by regula falsi with the Illinois halving (:func:`tune`)."""
+    x_lo, f_lo = np.log(best[0].rho), excess(best)  # f_lo, f_hi: the chord's end values
+    _, rho_hi, f_hi = over
+    x_hi, side = np.log(rho_hi), 0
+    for _ in range(REFINE_STEPS):
+        if excess(best) >= np.log1p(-tolerance):
+            break
+        if f_hi is None:  # the heavier end unstable: bisect
+            x = 0.5 * (x_lo + x_hi)
+        else:  # f falls with x: the root of the chord
+            x = x_lo + (x_hi - x_lo) * f_lo / (f_lo - f_hi)
+        t = attempt(float(np.exp(x)), best[0].K if warm_start else None)
+        f = excess(t)
+        if f is not None and f <= 0 and t[2] >= best[2]:
+            best, x_lo, f_lo = t, x, f
+            if side == -1 and f_hi is not None:
+                f_hi *= 0.5  # Illinois: the same end kept twice, halve the other's value
+            side = -1
+        else:
+            x_hi, f_hi = x, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    return best
+
+
+def _by_weight(curve: list[TradeoffPoint]) -> list[TradeoffPoint]:
+    """The designs from the lightest control (largest rho) on."""
+    return sorted(curve, key=lambda p: -p.rho)
 
 
 BUDGET_STEPS = 15  # fixed-point steps of spend_budgets (converged to 1 % in about 8 here)
 BUDGET_SPENT = 0.99  # every patch at 99 % of its 3-sigma budget: converged
-BUDGET_PATIENCE = 4  # steps without any gain over the shared weight before giving up
+BUDGET_PATIENCE = 1  # steps without any gain over the shared weight before giving up (where
+# the first step loses, as for the reduced lqg here, later ones lose more)
 #: Bisection of the voltage boundary where the secant does not find it: near the last boundary
 #: first (a budget step moves it by less than that), over a factor of 100 each way if not there.
 BOUNDARY_SEARCHES = ((8.0, 9), (100.0, 14))

@@ -118,3 +118,44 @@ def test_designs_are_judged_on_the_sampled_loop_that_runs(problem, name):
     if name == "sof":  # the continuous loop's figure for it differs from what runs at 250 Hz
         cont = statistics(close_loop(p, tuned.controller))
         assert abs(cont.max_rms_V / tuned.stats.max_rms_V - 1) > 0.01
+
+
+@pytest.mark.parametrize("name", ["lqr", "lqg"])  # (sof's optimum depends on its start)
+def test_few_designs_find_the_boundary_a_plain_search_finds(problem, name):
+    """The tuner makes a dozen or so designs (it skips the weights far from the limit and finds
+    the voltage boundary by regula falsi). A plain search, 16 weights over a factor of 30
+    around its result and then 20 bisections next to the heaviest feasible one, each design
+    judged in turn, finds no feasible design better than it by 0.1 % of its reduction, and
+    the tuner's is within 0.1 % of that search's best: a root-finder that keeps only designs
+    1 % under the limit, or one cut to a single step, fails (both tried)."""
+    from tail_buffet_ros.metrics import reduction
+
+    p, limit, noise = problem.plant, 600.0, 1e-8
+    tuned = tune(p, name, limit, np.geomspace(1e-13, 1e-6, 22), noise, problem.rms_open)
+    assert tuned.feasible and len(tuned.curve) <= 16
+
+    def judged(rho):  # (feasible, reduction)
+        try:
+            ctrl = design(p, name, float(rho), sensor_noise=noise)
+        except (ValueError, np.linalg.LinAlgError):
+            return False, 0.0
+        st = statistics(close_loop(p, ctrl))
+        return st.stable and st.max_3sigma_V <= limit, reduction(problem.rms_open, st.rms_A)
+
+    weights = np.geomspace(5 * tuned.controller.rho, tuned.controller.rho / 6, 16)
+    best, lo, hi = 0.0, None, None
+    for rho in weights:  # light to heavy
+        ok, red = judged(rho)
+        if ok and red > best:
+            best, lo = red, rho
+        elif lo is not None and hi is None:
+            hi = rho
+    assert lo is not None and hi is not None  # the boundary lies inside the weights
+    for _ in range(20):
+        mid = np.sqrt(lo * hi)
+        ok, red = judged(mid)
+        if ok and red >= best:
+            best, lo = red, mid
+        else:
+            hi = mid
+    assert abs(tuned.reduction - best) <= 1e-3 * best

@@ -6,7 +6,8 @@ fresh subprocess (so peak RSS is its own). Reported side by side:
 - cold build (assembly + eigen + static) and cached load of the structure stage;
 - assembly of the host elastic stiffness: our scalar gradient-product blocks vs skfem's
   vector-valued ``linear_elasticity`` form (same matrix, checked);
-- eigen + open-circuit + static solves: one shared MMD_ATA factorisation vs scipy defaults
+- eigen + open-circuit + static solves: one shared factorisation (SuperLU's symmetric mode)
+  vs scipy defaults
   (``eigsh`` shift-invert factorising internally with COLAMD, twice, plus ``splu`` for statics).
 
 Targets (issue 2): cold build under 15 s, cached load under 0.5 s, on the 2-core machine.

@@ -189,6 +189,12 @@ def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
 
 def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     """Open- and closed-loop simulation with the same noise; statistics and plots."""
+    cfg = _with_controller(args.tail, args.controller)
+    s = cfg.simulation
+    duration = args.duration if args.duration is not None else s.duration_s
+    seed = args.seed if args.seed is not None else s.seed
+    if not duration > s.settle_s:  # before the heavy imports: a bad value fails at once
+        raise ValueError(f"--duration {duration} must exceed simulation.settle_s = {s.settle_s}")
     import numpy as np
 
     from ..control_design.tail_design import (
@@ -199,12 +205,6 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     )
     from ..simulation.open_closed import compare_loops
 
-    cfg = _with_controller(args.tail, args.controller)
-    s = cfg.simulation
-    duration = args.duration if args.duration is not None else s.duration_s
-    seed = args.seed if args.seed is not None else s.seed
-    if not duration > s.settle_s:
-        raise ValueError(f"--duration {duration} must exceed simulation.settle_s = {s.settle_s}")
     problem = control_problem(cfg)
     tuned = tuned_controller(cfg, problem)
     off = tuned_controller(cfg, problem, "off")

@@ -92,10 +92,20 @@ def fe_cache_key(config: TailConfig) -> str:
 def factorize(K: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray]:
     """Sparse LU of the (indefinite) coupled stiffness; returns its solve function.
 
-    ``MMD_ATA`` ordering: on the default tail it factors in about a third of the time of the
-    default COLAMD and with two thirds of its fill (``bench/structure_build.py`` measures it).
+    The stiffness is symmetric and quasi-definite (K_uu positive definite, the potentials'
+    block negative definite), so every symmetric ordering has a stable LDL^T-like
+    factorisation: SuperLU's symmetric mode (one ordering of K^T + K, the diagonal pivots kept
+    unless one is under a tenth of its column's largest entry) factors the default tail in half
+    the time of the column ordering ``MMD_ATA`` with half its fill, and its solves are 1.7x
+    faster (``bench/structure_build.py``).
     """
-    return splu(K.tocsc(), permc_spec="MMD_ATA").solve
+    lu = splu(
+        K.tocsc(),
+        permc_spec="MMD_AT_PLUS_A",
+        diag_pivot_thresh=0.1,
+        options=dict(SymmetricMode=True),
+    )
+    return lu.solve
 
 
 def lowest_modes(

@@ -40,7 +40,6 @@ import dataclasses
 import logging
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import scipy.linalg
 
@@ -138,6 +137,8 @@ def weights(plant: Plant, rho: float | np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def lqr_gain(plant: Plant, rho: float) -> tuple[np.ndarray, np.ndarray]:
     """Full-state LQR gain F* = R^-1 B_u^T P and the Riccati solution P (Eqs. 61-62)."""
+    import control  # here, not at the top: 1-2 s that a cached run never needs
+
     Q, R = weights(plant, rho)
     K, P, _ = control.lqr(plant.A, plant.B_u, Q, R)
     return np.asarray(K), np.asarray(P)
@@ -245,6 +246,8 @@ def balanced_projection(
 
     Written out because ``control.balred`` returns only the reduced system, and the anti-windup
     input of the reduced LQG controller needs the projection itself (W^T B_u)."""
+    import control
+
     sys = control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])))
     Lc = np.asarray(control.gram(sys, "cf")).T  # W_c = Lc Lc^T
     Lo = np.asarray(control.gram(sys, "of")).T  # W_o = Lo Lo^T
@@ -262,6 +265,8 @@ def lqg_controller(plant: Plant, rho: float, options: DesignOptions) -> Controll
     truncated, its anti-windup input projected the same way; kept only if the reduced observer
     form A_c - H_c C_c stays stable (else H_c = 0, no anti-windup, with a warning).
     """
+    import control
+
     sensor_noise, hsv_tolerance = options.sensor_noise, options.hsv_tolerance
     F, _ = lqr_gain(plant, rho)
     n_y = plant.C_y.shape[0]

@@ -180,3 +180,40 @@ def test_discrete_designs_are_optimal_for_their_sampled_loop(problem, name, dela
     # And it beats the continuous designs run on the same loop.
     for other in ("lqg", "sof") if name == "dlqg" else ("lqr",):
         assert J0 < _sampled_cost(evaluate, p, design(p, other, rho, noise), rho)
+
+
+def test_covariance_from_one_schur_form_matches_scipy_and_refuses_unstable():
+    """The Lyapunov solve that shares its Schur form with the stability test, against scipy's
+    own solver (its residual too), and None for a matrix with one eigenvalue at +1e-3."""
+    from tail_buffet_ros.control_design.synthesis import _stable_covariance
+
+    rng = np.random.default_rng(4)
+    n = 30
+    V = rng.normal(size=(n, n))
+    pairs = [np.array([[-s, w], [-w, -s]]) for s, w in zip(rng.uniform(0.05, 5, 8), [40] * 8)]
+    D = scipy.linalg.block_diag(*pairs, np.diag(-rng.uniform(0.1, 50.0, n - 16)))
+    A = V @ D @ np.linalg.inv(V)  # 8 lightly damped pairs (2x2 Schur blocks), 14 real poles
+    B = rng.normal(size=(n, 3))
+    Q = B @ B.T
+    assert np.all(np.linalg.eigvals(A).real < 0)
+    X = _stable_covariance(A, Q)
+    ref = scipy.linalg.solve_continuous_lyapunov(A, -Q)
+    np.testing.assert_allclose(X, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+    assert np.abs(A @ X + X @ A.T + Q).max() <= 1e-8 * np.abs(Q).max()
+    unstable = A + (1e-3 - np.max(np.linalg.eigvals(A).real)) * np.eye(n)
+    assert _stable_covariance(unstable, Q) is None
+
+
+def test_a_filter_solved_once_per_plant_is_that_plants(problem):
+    """The Kalman gain is kept per plant (it has no rho in it): a plant that shares the first
+    one's A but has other sensors gets its own filter, equal to one designed from scratch."""
+    from tail_buffet_ros.control_design import synthesis
+
+    p = problem.plant
+    fewer = dataclasses.replace(p, C_y=p.C_y[:2].copy())
+    first = design(p, "lqg", RHO, sensor_noise=1e-7)
+    other = design(fewer, "lqg", RHO, sensor_noise=1e-7)
+    synthesis._FILTER_GAINS.clear()
+    fresh = design(fewer, "lqg", RHO, sensor_noise=1e-7)
+    np.testing.assert_array_equal(other.Bc, fresh.Bc)
+    assert first.Bc.shape[1] == p.C_y.shape[0] and other.Bc.shape[1] == 2

@@ -11,6 +11,8 @@ from ..config.tail import LAYOUT_FACES as FACES
 from ..quality import warn
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from ..control_design.layout import Layout, Screened, Verified
 
 #: Options of the candidate grid: (flag, type, default, allowed range, help).
@@ -131,10 +133,22 @@ def patches_yaml(cfg, layout: Layout) -> str:
 
 def run_layout(args: argparse.Namespace) -> dict[str, Any]:
     """Run the study; JSON summary, the best layout as YAML, plots."""
-    from ..control_design.layout import candidates, one_blas_thread, pareto_front, run_study
+    from ..control_design.layout import pareto_front
 
     _checked(args)
-    cfg = args.tail
+    layouts, study = _run(args)
+    usable = [s for s in study.screened if s.bound is not None]
+    front = pareto_front([(s.added_mass_fraction, s.bound) for s in usable])
+    summary = _summary(args, layouts, study, usable, front)
+    if args.out is not None:
+        summary["artifacts"] = [str(p) for p in _artifacts(args, summary, study, usable, front)]
+    return summary
+
+
+def _run(args: argparse.Namespace) -> tuple[list, Any]:
+    """The candidate layouts of the arguments and the study over them."""
+    from ..control_design.layout import candidates, one_blas_thread, run_study
+
     layouts = candidates(
         args.rows,
         args.columns,
@@ -148,22 +162,21 @@ def run_layout(args: argparse.Namespace) -> dict[str, Any]:
     )
     if not layouts:
         raise ValueError("no candidate layout: every chord or span start is above its end")
-    mesh = args.screen_mesh or None
     kw = dict(
         max_added_mass=args.max_added_mass,
         max_patches=args.max_patches,
-        mesh=mesh,
+        mesh=args.screen_mesh or None,
         n_verify=args.verify,
     )
     if args.workers > 1:
         with ProcessPoolExecutor(args.workers, initializer=one_blas_thread) as pool:
-            study = run_study(cfg, layouts, mapper=pool.map, **kw)
-    else:
-        study = run_study(cfg, layouts, **kw)
-    front = pareto_front(
-        [(s.added_mass_fraction, s.bound) for s in study.screened if s.bound is not None]
-    )
-    usable = [s for s in study.screened if s.bound is not None]
+            return layouts, run_study(args.tail, layouts, mapper=pool.map, **kw)
+    return layouts, run_study(args.tail, layouts, **kw)
+
+
+def _summary(args, layouts, study, usable, front) -> dict[str, Any]:
+    """The JSON summary: constraints, refused, screened, Pareto front, verified, best."""
+    cfg = args.tail
     summary: dict[str, Any] = {
         "controller": cfg.control.controller,
         "constraints": {
@@ -171,7 +184,7 @@ def run_layout(args: argparse.Namespace) -> dict[str, Any]:
             "max_patches": args.max_patches,
             "voltage_limit": cfg.control.voltage_limit,
         },
-        "screen_mesh": mesh,
+        "screen_mesh": args.screen_mesh or None,
         "n_candidates": len(layouts),
         "n_refused": len(study.refused),
         "refused": [{"layout": lay.label, "reason": why} for lay, why in study.refused],
@@ -183,61 +196,67 @@ def run_layout(args: argparse.Namespace) -> dict[str, Any]:
     }
     if study.best is None:
         warn("layout: no verified layout kept a stable loop on the spillover plant")
-    else:
-        b = study.best
-        summary["best"] = {
-            **_verified_json(b),
-            "parameters": _layout_json(b.layout),
-            "patches_yaml": patches_yaml(cfg, b.layout),
-        }
-        c = study.config_layout
-        if c.reduction is not None and b.reduction is not None and b.reduction < c.reduction:
-            summary["best"]["note"] = "the config's own layout does better"
-    if args.out is not None:
-        from ..analysis.plots import plot_layouts, plot_layout_pareto
-        from ..cli.model_cmd import planform_outline
-        from ..structure.mesh import patch_corners
-        from ..control_design.layout import layout_config
+        return summary
+    b = study.best
+    summary["best"] = {
+        **_verified_json(b),
+        "parameters": _layout_json(b.layout),
+        "patches_yaml": patches_yaml(cfg, b.layout),
+    }
+    c = study.config_layout
+    if c.reduction is not None and b.reduction is not None and b.reduction < c.reduction:
+        summary["best"]["note"] = "the config's own layout does better"
+    return summary
 
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "layout.json").write_text(json.dumps(summary, indent=2) + "\n")
-        top = sorted(usable, key=lambda s: -s.bound)[:12]
+
+def _artifacts(args, summary, study, usable, front) -> list[Path]:
+    """``layout.json``, ``layouts.png`` (the 12 best bounds on the planform),
+    ``layout_pareto.png`` and ``best_patches.yaml`` in ``args.out``."""
+    from ..analysis.plots import plot_layouts, plot_layout_pareto
+    from ..cli.model_cmd import planform_outline
+    from ..structure.mesh import patch_corners
+    from ..control_design.layout import layout_config
+
+    cfg, out = args.tail, args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "layout.json").write_text(json.dumps(summary, indent=2) + "\n")
+    artifacts = [out / "layout.json"]
+    top = sorted(usable, key=lambda s: -s.bound)[:12]
+    if top:
         corners = []
         for s in top:
             lc = layout_config(cfg, s.layout)
             corners.append([patch_corners(lc, j) for j in range(len(lc.patches))])
-        artifacts = [args.out / "layout.json"]
-        if top:
-            artifacts.append(
-                plot_layouts(
-                    args.out / "layouts.png",
-                    planform_outline(cfg),
-                    corners,
-                    [100 * s.bound for s in top],
-                    [f"{s.layout.label}\n{100 * s.added_mass_fraction:.0f} % mass" for s in top],
-                )
+        artifacts.append(
+            plot_layouts(
+                out / "layouts.png",
+                planform_outline(cfg),
+                corners,
+                [100 * s.bound for s in top],
+                [f"{s.layout.label}\n{100 * s.added_mass_fraction:.0f} % mass" for s in top],
             )
-            artifacts.append(
-                plot_layout_pareto(
-                    args.out / "layout_pareto.png",
-                    [(100 * s.added_mass_fraction, 100 * s.bound, s.layout.face) for s in usable],
-                    [(100 * usable[i].added_mass_fraction, 100 * usable[i].bound) for i in front],
-                    [
-                        (100 * v.added_mass_fraction, 100 * v.reduction)
-                        for v in study.verified
-                        if v.reduction is not None
-                    ],
-                    (
-                        100 * study.config_layout.added_mass_fraction,
-                        _pct(study.config_layout.reduction),
-                        _pct(study.config_layout.bound),
-                    ),
-                    100 * args.max_added_mass,
-                    cfg.control.controller,
-                )
+        )
+        config_point = (
+            100 * study.config_layout.added_mass_fraction,
+            _pct(study.config_layout.reduction),
+            _pct(study.config_layout.bound),
+        )
+        artifacts.append(
+            plot_layout_pareto(
+                out / "layout_pareto.png",
+                [(100 * s.added_mass_fraction, 100 * s.bound, s.layout.face) for s in usable],
+                [(100 * usable[i].added_mass_fraction, 100 * usable[i].bound) for i in front],
+                [
+                    (100 * v.added_mass_fraction, 100 * v.reduction)
+                    for v in study.verified
+                    if v.reduction is not None
+                ],
+                config_point,
+                100 * args.max_added_mass,
+                cfg.control.controller,
             )
-        if study.best is not None:
-            (args.out / "best_patches.yaml").write_text(summary["best"]["patches_yaml"])
-            artifacts.append(args.out / "best_patches.yaml")
-        summary["artifacts"] = [str(p) for p in artifacts]
-    return summary
+        )
+    if study.best is not None:
+        (out / "best_patches.yaml").write_text(summary["best"]["patches_yaml"])
+        artifacts.append(out / "best_patches.yaml")
+    return artifacts

@@ -156,43 +156,10 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     problem, _ = sampled_plant(cfg)
     tuned, _ = sampled_controller(cfg, controller, problem=problem)
     os.environ.setdefault("ROS_DOMAIN_ID", random_domain_id())
-    from ..nodes.supervisor import SilPlan, run_sil  # ROS starts here, not at import
+    from ..nodes.supervisor import run_sil  # ROS starts here, not at import
 
-    seed = args.seed if args.seed is not None else cfg.simulation.seed
-    plan = SilPlan(
-        tail_config=(args.config or default_config_path()).resolve(),
-        out=args.out,
-        mode=args.mode,
-        open_loop_s=args.open_loop_s,
-        closed_loop_s=args.closed_loop_s,
-        controller=controller,
-        seed=seed,
-        # Lockstep has no deadline, and a loop running flat out under SCHED_FIFO starved the
-        # recorder (11,477 of 12,000 samples recorded): real-time priority in realtime only.
-        sched_priority=(
-            args.sched_priority
-            if args.sched_priority is not None
-            else DEFAULT_PRIORITY * (fifo_permitted() and args.mode == "realtime")
-        ),
-        lock_memory=args.lock_memory,
-        freeze_gc=args.freeze_gc,
-        tick_spin_s=1e-6 * args.tick_spin_us,
-        cpus={"plant_node": args.plant_cpus, "controller_node": args.controller_cpus},
-        namespace=args.namespace,
-        metadata={
-            "namespace": args.namespace,
-            "rate_hz": str(cfg.simulation.rate_hz),
-            "settle_s": str(cfg.simulation.settle_s),
-            "controller": controller,
-            "open_loop_s": str(args.open_loop_s),
-            "closed_loop_s": str(args.closed_loop_s),
-            "config": str(args.config or default_config_path()),
-        },
-    )
-    plan.metadata["sched_priority"] = str(plan.sched_priority)
-    plan.metadata["real_time"] = real_time_text(plan)
-    duration = plan.duration_s
-    wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * duration
+    plan = _plan(args, controller)
+    wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * plan.duration_s
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
     # A fresh key per run, in a folder only this user can enter, gone with the run: no other
     # process on the domain can command the plant, nor replay an earlier run's commands.
@@ -225,3 +192,44 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _plan(args: argparse.Namespace, controller: str):
+    """The supervisor's plan of the run the arguments ask for, its metadata for the
+    recording included."""
+    from ..nodes.supervisor import SilPlan
+
+    cfg = args.tail
+    plan = SilPlan(
+        tail_config=(args.config or default_config_path()).resolve(),
+        out=args.out,
+        mode=args.mode,
+        open_loop_s=args.open_loop_s,
+        closed_loop_s=args.closed_loop_s,
+        controller=controller,
+        seed=args.seed if args.seed is not None else cfg.simulation.seed,
+        # Lockstep has no deadline, and a loop running flat out under SCHED_FIFO starved the
+        # recorder (11,477 of 12,000 samples recorded): real-time priority in realtime only.
+        sched_priority=(
+            args.sched_priority
+            if args.sched_priority is not None
+            else DEFAULT_PRIORITY * (fifo_permitted() and args.mode == "realtime")
+        ),
+        lock_memory=args.lock_memory,
+        freeze_gc=args.freeze_gc,
+        tick_spin_s=1e-6 * args.tick_spin_us,
+        cpus={"plant_node": args.plant_cpus, "controller_node": args.controller_cpus},
+        namespace=args.namespace,
+        metadata={
+            "namespace": args.namespace,
+            "rate_hz": str(cfg.simulation.rate_hz),
+            "settle_s": str(cfg.simulation.settle_s),
+            "controller": controller,
+            "open_loop_s": str(args.open_loop_s),
+            "closed_loop_s": str(args.closed_loop_s),
+            "config": str(args.config or default_config_path()),
+        },
+    )
+    plan.metadata["sched_priority"] = str(plan.sched_priority)
+    plan.metadata["real_time"] = real_time_text(plan)
+    return plan

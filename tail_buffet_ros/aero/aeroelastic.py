@@ -17,7 +17,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..structure.modal import ModalModel
 from .gaf import GAFTable
@@ -188,16 +187,22 @@ def pk_aerodynamics(table: GAFTable, n: int | None = None) -> Callable[[float], 
     an aperiodic root (k = 0) sees the same aerodynamics as an oscillatory one near it; a
     small-k floor would put a step into Q_I / k at the floor instead.
     """
+    from scipy.interpolate import CubicSpline  # here: a cached aero stage never needs it
+
     n = table.n_modes if n is None else n
     k_tab = np.concatenate([[0.0], table.k])
     Q_tab = np.concatenate([table.Q0[None, :n, :n].astype(complex), table.Q[:, :n, :n]])
-    spline = CubicSpline(k_tab, Q_tab, axis=0)
-    c = spline.c[:, 0].imag  # first piece: Im Q = c0 k^3 + c1 k^2 + c2 k (+ 0)
-    k1 = k_tab[1]
+    c = CubicSpline(k_tab, Q_tab, axis=0).c  # (4, pieces, n, n): c0 s^3 + c1 s^2 + c2 s + c3
+    c_first = c[:, 0].imag  # first piece: Im Q = c0 k^3 + c1 k^2 + c2 k (+ 0)
+    k1, last_piece = k_tab[1], len(k_tab) - 2
 
     def split(k: float) -> tuple[np.ndarray, np.ndarray]:
-        Q = spline(k)
-        damping = (c[0] * k + c[1]) * k + c[2] if k < k1 else Q.imag / k
+        # The spline's own piece and sum, term by term in the order of scipy's PPoly (0.0 plus
+        # powers of s, not Horner): its value to the last bit, without PPoly's call overhead.
+        i = min(max(int(np.searchsorted(k_tab, k, side="right")) - 1, 0), last_piece)
+        s = k - k_tab[i]
+        Q = 0.0 + c[3, i] + c[2, i] * s + c[1, i] * (s * s) + c[0, i] * (s * s * s)
+        damping = (c_first[0] * k + c_first[1]) * k + c_first[2] if k < k1 else Q.imag / k
         return Q.real, damping
 
     return split
@@ -241,21 +246,20 @@ def pk_solution(
     n = modal.n_modes
     split = pk_aerodynamics(table, n)
     b, k_max = table.b_ref, float(table.k[-1])
-    Minv = np.linalg.inv(modal.M)
+    neg_Minv = -np.linalg.inv(modal.M)
     speeds = np.asarray(speeds, dtype=float)
     p_all = np.full((len(speeds), n), complex(np.nan, np.nan))
     last = [[] for _ in range(n)]  # (V, p) of each mode's last two converged speeds
+    A = np.zeros((2 * n, 2 * n))  # first-order form; only its lower half depends on V and k
+    A[:n, n:] = np.eye(n)
     for iv, V in enumerate(speeds):
         q = 0.5 * air_density * V**2
+        q_tau = q * (b / V)
 
         def roots(k: float) -> np.ndarray:
             Q_R, Q_I_k = split(k)
-            A = np.block(
-                [
-                    [np.zeros((n, n)), np.eye(n)],
-                    [-Minv @ (modal.K - q * Q_R), -Minv @ (modal.C - q * (b / V) * Q_I_k)],
-                ]
-            )
+            A[n:, :n] = neg_Minv @ (modal.K - q * Q_R)
+            A[n:, n:] = neg_Minv @ (modal.C - q_tau * Q_I_k)
             lam = np.linalg.eigvals(A)
             return lam[lam.imag >= 0]
 

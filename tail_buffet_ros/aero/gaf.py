@@ -9,6 +9,7 @@ influence (delta-cp along +z per unit normalwash). Reduced frequency k = omega b
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 from dataclasses import dataclass
@@ -18,11 +19,14 @@ import numpy as np
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from ..parallel import process_count, split_map
+from ..structure.fe_model import fe_cache_key
 from ..structure.modal import Structure
 from .dlm import aic_cache_key, pressure_influence, steady_influence
 from .panels import PanelGrid, planform_grid
 
 log = logging.getLogger(__name__)
+
+GAF_SCHEMA = "gaf-1"
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,15 @@ class GAFTable:
     def truncated(self, n: int) -> "GAFTable":
         """The first ``n`` modes only."""
         return GAFTable(k=self.k, Q=self.Q[:, :n, :n], Q0=self.Q0[:n, :n], b_ref=self.b_ref)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The table as named arrays (the cache's entry)."""
+        return {f.name: np.asarray(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> "GAFTable":
+        """Inverse of :meth:`to_arrays`."""
+        return cls(k=a["k"], Q=a["Q"], Q0=a["Q0"], b_ref=float(a["b_ref"]))
 
 
 #: Auto k_max is this multiple of the highest retained mode's k at the lowest speed of interest:
@@ -115,6 +128,11 @@ def generalized_forces(
     return out
 
 
+def influence_key(config: TailConfig, grid: PanelGrid, k: np.ndarray, b_ref: float) -> str:
+    """Cache key of the influence matrices Q_jj(k) (:func:`~.dlm.aic_cache_key`)."""
+    return aic_cache_key(grid, config.aero.mach, np.asarray(k, float) / b_ref)
+
+
 def influence_matrices(config: TailConfig, grid: PanelGrid, k: np.ndarray, b_ref: float):
     """Q_jj(k) of the fin's grid (cached), the frequencies split over ``aero.workers``
     processes."""
@@ -132,23 +150,46 @@ def influence_matrices(config: TailConfig, grid: PanelGrid, k: np.ndarray, b_ref
         solve = functools.partial(pressure_influence, grid, mach, b_ref=b_ref, blas_threads=blas)
         return split_map(solve, k, workers)
 
-    key = aic_cache_key(grid, mach, np.asarray(k, float) / b_ref)
+    key = influence_key(config, grid, k, b_ref)
     return cache.cached("aic", key, build, lambda Q: {"Q": Q}, lambda a: a["Q"])
 
 
+def steady_matrix(grid: PanelGrid, mach: float) -> np.ndarray:
+    """Q_jj at k = 0 (:func:`~.dlm.steady_influence`, cached: the lift slope of a cached stage)."""
+    return cache.cached(
+        "aic-steady",
+        aic_cache_key(grid, mach, np.zeros(0)),
+        lambda: steady_influence(grid, mach),
+        lambda Q: {"Q": Q},
+        lambda a: a["Q"],
+    )
+
+
 def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None) -> GAFTable:
-    """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed)."""
+    """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed);
+    ``structure`` is the one built from ``config``.
+
+    Cached per number of modes, keyed by the config's aerodynamic sections and the keys of the
+    FE model and influence matrices it is made of (their schemas and library versions): a
+    cached stage skips the mode-shape evaluation at the panels and Eq. (20).
+    """
     n = n_modes or len(structure.fe.freq_hz)
     grid = fin_grid(config)
     k = reduced_frequencies(config, structure.fe.freq_hz[: config.modal.n_modes])
     b_ref = reference_length(config)
-    Qjj = influence_matrices(config, grid, k, b_ref)
-    shapes = modal_normalwash(structure, grid, n)
-    Q = generalized_forces(Qjj, k, b_ref, grid, *shapes)
-    Q0 = generalized_forces(
-        steady_influence(grid, config.aero.mach)[None], np.zeros(1), b_ref, grid, *shapes
-    )[0].real
-    return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
+
+    def build() -> GAFTable:
+        Qjj = influence_matrices(config, grid, k, b_ref)
+        shapes = modal_normalwash(structure, grid, n)
+        Q = generalized_forces(Qjj, k, b_ref, grid, *shapes)
+        Q0 = generalized_forces(
+            steady_matrix(grid, config.aero.mach)[None], np.zeros(1), b_ref, grid, *shapes
+        )[0].real
+        return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
+
+    inputs = f"{fe_cache_key(config)}|{influence_key(config, grid, k, b_ref)}"
+    key = aero_cache_key(config, f"{GAF_SCHEMA}|{n}|{inputs}")
+    return cache.cached("gaf", key, build, GAFTable.to_arrays, GAFTable.from_arrays)
 
 
 def aero_cache_key(config: TailConfig, salt: str = "") -> str:
@@ -164,5 +205,5 @@ def lift_curve_slope(grid: PanelGrid, mach: float) -> float:
     Uniform angle of attack: z = -alpha x, so w/U = alpha at every control point.
     """
     n = grid.n_real
-    dcp = steady_influence(grid, mach) @ np.ones(n)
+    dcp = steady_matrix(grid, mach) @ np.ones(n)
     return float(dcp @ grid.areas[:n] / grid.areas[:n].sum())

@@ -66,3 +66,136 @@ def test_environment_switch_off(monkeypatch):
     cache.cached("kind", "k5", _counting_build(calls), _to, _from)
     cache.cached("kind", "k5", _counting_build(calls), _to, _from)
     assert len(calls) == 2
+
+
+# The entries of the aerodynamic stage: each must be rebuilt when an input that defines it
+# changes (a key missing that input would return the first entry and fail the comparison).
+
+
+def test_gaf_table_is_rebuilt_when_an_input_changes(folder, default_raw):
+    from conftest import coarse_aero_config
+    from tail_buffet_ros.aero.gaf import gaf_table
+    from tail_buffet_ros.structure.modal import Structure
+
+    cfg = coarse_aero_config(default_raw)
+    structure = Structure.from_config(cfg)
+    first = gaf_table(cfg, structure, 4)
+    assert len(list((folder / "gaf").iterdir())) == 1
+    again = gaf_table(cfg, structure, 4)
+    assert len(list((folder / "gaf").iterdir())) == 1
+    for name in ("k", "Q", "Q0"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    assert again.b_ref == first.b_ref
+    faster = coarse_aero_config(default_raw, mach=0.3)
+    fewer = (cfg, 3)
+    for config, n in ((faster, 4), fewer):
+        got = gaf_table(config, structure, n)
+        with cache.disabled():
+            fresh = gaf_table(config, structure, n)
+        np.testing.assert_array_equal(got.Q, fresh.Q)
+        np.testing.assert_array_equal(got.Q0, fresh.Q0)
+    assert not np.allclose(gaf_table(faster, structure, 4).Q, first.Q)
+    assert len(list((folder / "gaf").iterdir())) == 3
+
+
+def _two_modes(zeta: float):
+    from tail_buffet_ros.structure.modal import ModalModel
+
+    omega = 2 * np.pi * np.array([10.0, 25.0])
+    return ModalModel(
+        omega=omega,
+        M=np.eye(2),
+        C=np.diag(2 * zeta * omega),
+        K=np.diag(omega**2),
+        B_piezo=np.zeros((2, 0)),
+        C_sensor=np.zeros((0, 2)),
+        C_monitor=np.zeros((1, 2)),
+        rayleigh=(0.0, 0.0),
+        patch_names=(),
+        sensor_names=(),
+        monitor_name="A",
+    )
+
+
+#: Negative aerodynamic damping on the second mode: both methods find flutter below 200 m/s.
+_D = np.array([[-1.0, 1.0], [1.0, 0.2]])
+
+
+def _counted(monkeypatch, module, name: str) -> list:
+    calls, solve = [], getattr(module, name)
+    monkeypatch.setattr(module, name, lambda *a, **kw: calls.append(1) or solve(*a, **kw))
+    return calls
+
+
+def test_pk_solution_is_rebuilt_when_an_input_changes(folder, monkeypatch):
+    from tail_buffet_ros.aero import aeroelastic
+    from tail_buffet_ros.aero.gaf import GAFTable
+
+    k = np.geomspace(1e-3, 10.0, 30)
+    table = GAFTable(k=k, Q=1j * k[:, None, None] * _D, Q0=np.zeros((2, 2)), b_ref=0.2)
+    base = dict(modal=_two_modes(0.01), table=table, air_density=1.2, speeds=np.arange(5.0, 200))
+    changes = {
+        "damping": {"modal": _two_modes(0.02)},
+        "GAFs": {"table": GAFTable(k=k, Q=1.1 * table.Q, Q0=table.Q0, b_ref=0.2)},
+        "reference length": {"table": GAFTable(k=k, Q=table.Q, Q0=table.Q0, b_ref=0.25)},
+        "air density": {"air_density": 1.0},
+        "speeds": {"speeds": np.arange(5.0, 200, 2.0)},
+    }
+    calls = _counted(monkeypatch, aeroelastic, "pk_solution")
+    first = aeroelastic.cached_pk_solution(**base)
+    again = aeroelastic.cached_pk_solution(**base)
+    assert len(calls) == 1 and again.flutter_speed == first.flutter_speed is not None
+    np.testing.assert_array_equal(again.p, first.p)
+    assert again.flutter_mode == first.flutter_mode == 1
+    for what, change in changes.items():
+        args = {**base, **change}
+        got = aeroelastic.cached_pk_solution(**args)
+        fresh = aeroelastic.pk_solution(**args)
+        assert got.flutter_speed == fresh.flutter_speed != first.flutter_speed, what
+        np.testing.assert_array_equal(got.p, fresh.p)
+    assert len(calls) == 1 + 2 * len(changes)
+
+
+def test_stability_sweep_is_rebuilt_when_an_input_changes(folder, monkeypatch):
+    from tail_buffet_ros.aero import aeroelastic
+    from tail_buffet_ros.aero.rfa import RationalApproximation
+
+    def fit(scale: float) -> RationalApproximation:
+        return RationalApproximation(
+            method="roger",
+            A0=np.zeros((2, 2)),
+            A1=scale * _D,
+            A2=np.zeros((2, 2)),
+            D=np.array([[0.1], [0.0]]),
+            E=np.array([[1.0, 0.0]]),
+            R=np.array([-0.3]),
+            n_lag=1,
+            rel_error=0.0,
+        )
+
+    base = dict(
+        modal=_two_modes(0.01),
+        rfa=fit(1.0),
+        air_density=1.2,
+        b_ref=0.2,
+        speeds=np.arange(5.0, 200),
+    )
+    changes = {
+        "damping": {"modal": _two_modes(0.02)},
+        "fit": {"rfa": fit(1.1)},
+        "air density": {"air_density": 1.0},
+        "reference length": {"b_ref": 0.25},
+    }
+    calls = _counted(monkeypatch, aeroelastic, "stability_sweep")
+    first = aeroelastic.cached_stability_sweep(**base)
+    again = aeroelastic.cached_stability_sweep(**base)
+    assert len(calls) == 1 and again.flutter_speed == first.flutter_speed is not None
+    np.testing.assert_array_equal(again.eigenvalues, first.eigenvalues)
+    assert again.divergence_speed is first.divergence_speed is None
+    for what, change in changes.items():
+        args = {**base, **change}
+        got = aeroelastic.cached_stability_sweep(**args)
+        fresh = aeroelastic.stability_sweep(**args)
+        assert got.flutter_speed == fresh.flutter_speed != first.flutter_speed, what
+        np.testing.assert_array_equal(got.eigenvalues, fresh.eigenvalues)
+    assert len(calls) == 1 + 2 * len(changes)

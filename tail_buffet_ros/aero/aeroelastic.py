@@ -18,9 +18,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import __version__
+from ..io import cache
 from ..structure.modal import ModalModel
 from .gaf import GAFTable
 from .rfa import RationalApproximation
+
+#: Bump when the sweep or the p-k method changes, so their cached results are not reused.
+FLUTTER_SCHEMA = "flutter-1"
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,36 @@ class StabilitySweep:
     flutter_frequency_hz: float | None
     divergence_speed: float | None
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The sweep as named arrays (the cache's entry; None as NaN)."""
+        return {
+            "speeds": self.speeds,
+            "eigenvalues": self.eigenvalues,
+            "flutter_speed": _nan_if_none(self.flutter_speed),
+            "flutter_frequency_hz": _nan_if_none(self.flutter_frequency_hz),
+            "divergence_speed": _nan_if_none(self.divergence_speed),
+        }
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> StabilitySweep:
+        """Inverse of :meth:`to_arrays`."""
+        return cls(
+            speeds=a["speeds"],
+            eigenvalues=a["eigenvalues"],
+            flutter_speed=_none_if_nan(a["flutter_speed"]),
+            flutter_frequency_hz=_none_if_nan(a["flutter_frequency_hz"]),
+            divergence_speed=_none_if_nan(a["divergence_speed"]),
+        )
+
+
+def _nan_if_none(value: float | None) -> np.ndarray:
+    return np.asarray(np.nan if value is None else value, dtype=float)
+
+
+def _none_if_nan(value: np.ndarray) -> float | None:
+    x = float(value)
+    return None if np.isnan(x) else x
+
 
 def _unstable(modal, rfa, V, rho, b_ref) -> tuple[bool, complex | None]:
     lam = aeroelastic_state_space(modal, rfa, V, rho, b_ref).eigenvalues
@@ -153,6 +188,39 @@ def stability_sweep(
     )
 
 
+def _flutter_code() -> str:
+    """What besides the arguments defines a sweep or p-k result: this code and its libraries."""
+    import scipy  # its top level only (the version), not a subpackage
+
+    return f"{FLUTTER_SCHEMA}|{__version__}|numpy{np.__version__}|scipy{scipy.__version__}"
+
+
+def _modal_arrays(modal: ModalModel) -> tuple[np.ndarray, ...]:
+    """The modal model's part in a sweep or p-k result (its output rows take none)."""
+    return modal.omega, modal.M, modal.C, modal.K
+
+
+def cached_stability_sweep(
+    modal: ModalModel,
+    rfa: RationalApproximation,
+    air_density: float,
+    b_ref: float,
+    speeds: np.ndarray,
+    tol: float = 1e-3,
+) -> StabilitySweep:
+    """:func:`stability_sweep`, cached under a digest of everything it reads."""
+    fit = (rfa.A0, rfa.A1, rfa.A2, rfa.D, rfa.E, rfa.R)
+    defining = (*_modal_arrays(modal), *fit, air_density, b_ref, speeds, tol)
+    key = cache.digest("sweep", _flutter_code(), *defining)
+    return cache.cached(
+        "sweep",
+        key,
+        lambda: stability_sweep(modal, rfa, air_density, b_ref, speeds, tol),
+        StabilitySweep.to_arrays,
+        StabilitySweep.from_arrays,
+    )
+
+
 def divergence_speed(modal: ModalModel, Q0: np.ndarray, air_density: float) -> float | None:
     """Static divergence from K x = q A0 x: the smallest positive real q, as a speed (m/s)."""
     q = (
@@ -174,6 +242,28 @@ class PKResult:
     flutter_speed: float | None
     flutter_mode: int | None
     flutter_frequency_hz: float | None = None
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The solution as named arrays (the cache's entry; None as NaN, a mode's as -1)."""
+        return {
+            "speeds": self.speeds,
+            "p": self.p,
+            "flutter_speed": _nan_if_none(self.flutter_speed),
+            "flutter_mode": np.asarray(-1 if self.flutter_mode is None else self.flutter_mode),
+            "flutter_frequency_hz": _nan_if_none(self.flutter_frequency_hz),
+        }
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> PKResult:
+        """Inverse of :meth:`to_arrays`."""
+        mode = int(a["flutter_mode"])
+        return cls(
+            speeds=a["speeds"],
+            p=a["p"],
+            flutter_speed=_none_if_nan(a["flutter_speed"]),
+            flutter_mode=None if mode < 0 else mode,
+            flutter_frequency_hz=_none_if_nan(a["flutter_frequency_hz"]),
+        )
 
 
 def pk_aerodynamics(table: GAFTable, n: int | None = None) -> Callable[[float], tuple]:
@@ -293,6 +383,27 @@ def pk_solution(
         flutter_speed=flutter,
         flutter_mode=mode,
         flutter_frequency_hz=freq,
+    )
+
+
+def cached_pk_solution(
+    modal: ModalModel,
+    table: GAFTable,
+    air_density: float,
+    speeds: np.ndarray,
+    max_iter: int = 60,
+    tol: float = 1e-8,
+) -> PKResult:
+    """:func:`pk_solution`, cached under a digest of everything it reads."""
+    gafs = (table.k, table.Q, table.Q0, table.b_ref)
+    defining = (*_modal_arrays(modal), *gafs, air_density, speeds, max_iter, tol)
+    key = cache.digest("pk", _flutter_code(), *defining)
+    return cache.cached(
+        "pk",
+        key,
+        lambda: pk_solution(modal, table, air_density, speeds, max_iter, tol),
+        PKResult.to_arrays,
+        PKResult.from_arrays,
     )
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from ..config.tail import TailConfig
 from ..quality import warn
 from ..structure.modal import Structure
-from .aeroelastic import PKResult, StabilitySweep, pk_solution
+from .aeroelastic import PKResult, StabilitySweep, cached_pk_solution
 from .gaf import GAFTable, gaf_table, lowest_speed
 from .rfa import RationalApproximation
 
@@ -134,7 +134,7 @@ def modal_truncation(config: TailConfig, structure: Structure, pk: PKResult) -> 
         return {}
     a = config.aero
     table = gaf_table(config, structure, n_all)
-    full = pk_solution(structure.modal_model(n_all), table, a.air_density, pk.speeds)
+    full = cached_pk_solution(structure.modal_model(n_all), table, a.air_density, pk.speeds)
     out: dict[str, Any] = {"all_modes": n_all, "all_modes_pk_flutter_speed": full.flutter_speed}
     retained = f"the {config.modal.n_modes} retained modes"
     if full.flutter_speed is not None and pk.flutter_speed is not None:

@@ -89,7 +89,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from ..aero import checks
-    from ..aero.aeroelastic import divergence_speed, pk_solution, stability_sweep
+    from ..aero.aeroelastic import cached_pk_solution, cached_stability_sweep, divergence_speed
     from ..aero.gaf import fin_grid, lift_curve_slope
     from ..aero.model import build_aero_model, cached_fit
 
@@ -98,8 +98,10 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     a = cfg.aero
     roger = cached_fit(cfg, model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
     speeds = np.linspace(a.sweep.v_min, a.sweep.v_max, a.sweep.n)
-    sweep = stability_sweep(model.modal, model.rfa, a.air_density, model.table.b_ref, speeds)
-    pk = pk_solution(model.modal, model.table, a.air_density, speeds)
+    sweep = cached_stability_sweep(
+        model.modal, model.rfa, a.air_density, model.table.b_ref, speeds
+    )
+    pk = cached_pk_solution(model.modal, model.table, a.air_density, speeds)
     static_div = divergence_speed(model.modal, model.table.Q0, a.air_density)
     agreement = checks.flutter_agreement(cfg, model.table, sweep, pk, static_div)
     agreement.update(checks.modal_truncation(cfg, model.structure, pk))

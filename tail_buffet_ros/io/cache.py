@@ -12,6 +12,7 @@ The builders say what they cache with :func:`cached`; the objects convert themse
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import os
 import tempfile
@@ -94,6 +95,22 @@ def save(kind: str, key: str, arrays: Mapping[str, np.ndarray]) -> Path | None:
         os.unlink(tmp)
         raise
     return path
+
+
+def digest(*parts: str | float | np.ndarray) -> str:
+    """SHA-256 of text and numbers (arrays by dtype, shape and bytes): the key of an entry
+    defined by arrays (a modal model, a GAF table) rather than by config sections."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, str):
+            text = part.encode()
+            h.update(f"s{len(text)}:".encode() + text)
+        else:
+            a = np.ascontiguousarray(part)
+            h.update(f"a{a.dtype.str}{a.shape}:".encode() + a.tobytes())
+    return h.hexdigest()
 
 
 def cached(

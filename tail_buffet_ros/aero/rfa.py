@@ -22,7 +22,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .gaf import GAFTable
 
@@ -143,6 +142,8 @@ def _fit_data(table: GAFTable, match_k0: bool) -> tuple[np.ndarray, np.ndarray, 
 
 def fit_roger(table: GAFTable, n_lag: int, match_k0: bool = True) -> RationalApproximation:
     """Roger's approximation with ``n_lag`` lag roots (n_lag * n states), roots optimised."""
+    from scipy.optimize import least_squares  # here: a cached fit needs none of scipy.optimize
+
     W = entry_weights(table.Q)
     k_fit, Q_fit, A0 = _fit_data(table, match_k0)
 
@@ -284,6 +285,8 @@ def _alternate_DE(k, Q, W, A0_fixed, gamma, D, E, sweeps: int):
 
 def fit_minimum_state(table: GAFTable, n_lag: int, match_k0: bool = True) -> RationalApproximation:
     """Karpel's minimum-state approximation with ``n_lag`` lag states (see module docstring)."""
+    from scipy.optimize import least_squares  # here: a cached fit needs none of scipy.optimize
+
     W = entry_weights(table.Q)
     k_fit, Q_fit, A0_fixed = _fit_data(table, match_k0)
     n = table.n_modes

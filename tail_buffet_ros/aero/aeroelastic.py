@@ -17,11 +17,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
+from .. import __version__
+from ..io import cache
 from ..structure.modal import ModalModel
 from .gaf import GAFTable
 from .rfa import RationalApproximation
+
+#: Bump when the sweep or the p-k method changes, so their cached results are not reused.
+FLUTTER_SCHEMA = "flutter-1"
 
 
 @dataclass(frozen=True)
@@ -107,6 +111,36 @@ class StabilitySweep:
     flutter_frequency_hz: float | None
     divergence_speed: float | None
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The sweep as named arrays (the cache's entry; None as NaN)."""
+        return {
+            "speeds": self.speeds,
+            "eigenvalues": self.eigenvalues,
+            "flutter_speed": _nan_if_none(self.flutter_speed),
+            "flutter_frequency_hz": _nan_if_none(self.flutter_frequency_hz),
+            "divergence_speed": _nan_if_none(self.divergence_speed),
+        }
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> StabilitySweep:
+        """Inverse of :meth:`to_arrays`."""
+        return cls(
+            speeds=a["speeds"],
+            eigenvalues=a["eigenvalues"],
+            flutter_speed=_none_if_nan(a["flutter_speed"]),
+            flutter_frequency_hz=_none_if_nan(a["flutter_frequency_hz"]),
+            divergence_speed=_none_if_nan(a["divergence_speed"]),
+        )
+
+
+def _nan_if_none(value: float | None) -> np.ndarray:
+    return np.asarray(np.nan if value is None else value, dtype=float)
+
+
+def _none_if_nan(value: np.ndarray) -> float | None:
+    x = float(value)
+    return None if np.isnan(x) else x
+
 
 def _unstable(modal, rfa, V, rho, b_ref) -> tuple[bool, complex | None]:
     lam = aeroelastic_state_space(modal, rfa, V, rho, b_ref).eigenvalues
@@ -154,6 +188,39 @@ def stability_sweep(
     )
 
 
+def _flutter_code() -> str:
+    """What besides the arguments defines a sweep or p-k result: this code and its libraries."""
+    import scipy  # its top level only (the version), not a subpackage
+
+    return f"{FLUTTER_SCHEMA}|{__version__}|numpy{np.__version__}|scipy{scipy.__version__}"
+
+
+def _modal_arrays(modal: ModalModel) -> tuple[np.ndarray, ...]:
+    """The modal model's part in a sweep or p-k result (its output rows take none)."""
+    return modal.omega, modal.M, modal.C, modal.K
+
+
+def cached_stability_sweep(
+    modal: ModalModel,
+    rfa: RationalApproximation,
+    air_density: float,
+    b_ref: float,
+    speeds: np.ndarray,
+    tol: float = 1e-3,
+) -> StabilitySweep:
+    """:func:`stability_sweep`, cached under a digest of everything it reads."""
+    fit = (rfa.A0, rfa.A1, rfa.A2, rfa.D, rfa.E, rfa.R)
+    defining = (*_modal_arrays(modal), *fit, air_density, b_ref, speeds, tol)
+    key = cache.digest("sweep", _flutter_code(), *defining)
+    return cache.cached(
+        "sweep",
+        key,
+        lambda: stability_sweep(modal, rfa, air_density, b_ref, speeds, tol),
+        StabilitySweep.to_arrays,
+        StabilitySweep.from_arrays,
+    )
+
+
 def divergence_speed(modal: ModalModel, Q0: np.ndarray, air_density: float) -> float | None:
     """Static divergence from K x = q A0 x: the smallest positive real q, as a speed (m/s)."""
     q = (
@@ -176,6 +243,28 @@ class PKResult:
     flutter_mode: int | None
     flutter_frequency_hz: float | None = None
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The solution as named arrays (the cache's entry; None as NaN, a mode's as -1)."""
+        return {
+            "speeds": self.speeds,
+            "p": self.p,
+            "flutter_speed": _nan_if_none(self.flutter_speed),
+            "flutter_mode": np.asarray(-1 if self.flutter_mode is None else self.flutter_mode),
+            "flutter_frequency_hz": _nan_if_none(self.flutter_frequency_hz),
+        }
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> PKResult:
+        """Inverse of :meth:`to_arrays`."""
+        mode = int(a["flutter_mode"])
+        return cls(
+            speeds=a["speeds"],
+            p=a["p"],
+            flutter_speed=_none_if_nan(a["flutter_speed"]),
+            flutter_mode=None if mode < 0 else mode,
+            flutter_frequency_hz=_none_if_nan(a["flutter_frequency_hz"]),
+        )
+
 
 def pk_aerodynamics(table: GAFTable, n: int | None = None) -> Callable[[float], tuple]:
     """The p-k split of the tabulated GAFs: ``split(k) = (Q_R(k), Q_I(k) / k)``, real (n, n).
@@ -188,16 +277,22 @@ def pk_aerodynamics(table: GAFTable, n: int | None = None) -> Callable[[float], 
     an aperiodic root (k = 0) sees the same aerodynamics as an oscillatory one near it; a
     small-k floor would put a step into Q_I / k at the floor instead.
     """
+    from scipy.interpolate import CubicSpline  # here: a cached aero stage never needs it
+
     n = table.n_modes if n is None else n
     k_tab = np.concatenate([[0.0], table.k])
     Q_tab = np.concatenate([table.Q0[None, :n, :n].astype(complex), table.Q[:, :n, :n]])
-    spline = CubicSpline(k_tab, Q_tab, axis=0)
-    c = spline.c[:, 0].imag  # first piece: Im Q = c0 k^3 + c1 k^2 + c2 k (+ 0)
-    k1 = k_tab[1]
+    c = CubicSpline(k_tab, Q_tab, axis=0).c  # (4, pieces, n, n): c0 s^3 + c1 s^2 + c2 s + c3
+    c_first = c[:, 0].imag  # first piece: Im Q = c0 k^3 + c1 k^2 + c2 k (+ 0)
+    k1, last_piece = k_tab[1], len(k_tab) - 2
 
     def split(k: float) -> tuple[np.ndarray, np.ndarray]:
-        Q = spline(k)
-        damping = (c[0] * k + c[1]) * k + c[2] if k < k1 else Q.imag / k
+        # The spline's own piece and sum, term by term in the order of scipy's PPoly (0.0 plus
+        # powers of s, not Horner): its value to the last bit, without PPoly's call overhead.
+        i = min(max(int(np.searchsorted(k_tab, k, side="right")) - 1, 0), last_piece)
+        s = k - k_tab[i]
+        Q = 0.0 + c[3, i] + c[2, i] * s + c[1, i] * (s * s) + c[0, i] * (s * s * s)
+        damping = (c_first[0] * k + c_first[1]) * k + c_first[2] if k < k1 else Q.imag / k
         return Q.real, damping
 
     return split
@@ -241,21 +336,20 @@ def pk_solution(
     n = modal.n_modes
     split = pk_aerodynamics(table, n)
     b, k_max = table.b_ref, float(table.k[-1])
-    Minv = np.linalg.inv(modal.M)
+    neg_Minv = -np.linalg.inv(modal.M)
     speeds = np.asarray(speeds, dtype=float)
     p_all = np.full((len(speeds), n), complex(np.nan, np.nan))
     last = [[] for _ in range(n)]  # (V, p) of each mode's last two converged speeds
+    A = np.zeros((2 * n, 2 * n))  # first-order form; only its lower half depends on V and k
+    A[:n, n:] = np.eye(n)
     for iv, V in enumerate(speeds):
         q = 0.5 * air_density * V**2
+        q_tau = q * (b / V)
 
         def roots(k: float) -> np.ndarray:
             Q_R, Q_I_k = split(k)
-            A = np.block(
-                [
-                    [np.zeros((n, n)), np.eye(n)],
-                    [-Minv @ (modal.K - q * Q_R), -Minv @ (modal.C - q * (b / V) * Q_I_k)],
-                ]
-            )
+            A[n:, :n] = neg_Minv @ (modal.K - q * Q_R)
+            A[n:, n:] = neg_Minv @ (modal.C - q_tau * Q_I_k)
             lam = np.linalg.eigvals(A)
             return lam[lam.imag >= 0]
 
@@ -289,6 +383,27 @@ def pk_solution(
         flutter_speed=flutter,
         flutter_mode=mode,
         flutter_frequency_hz=freq,
+    )
+
+
+def cached_pk_solution(
+    modal: ModalModel,
+    table: GAFTable,
+    air_density: float,
+    speeds: np.ndarray,
+    max_iter: int = 60,
+    tol: float = 1e-8,
+) -> PKResult:
+    """:func:`pk_solution`, cached under a digest of everything it reads."""
+    gafs = (table.k, table.Q, table.Q0, table.b_ref)
+    defining = (*_modal_arrays(modal), *gafs, air_density, speeds, max_iter, tol)
+    key = cache.digest("pk", _flutter_code(), *defining)
+    return cache.cached(
+        "pk",
+        key,
+        lambda: pk_solution(modal, table, air_density, speeds, max_iter, tol),
+        PKResult.to_arrays,
+        PKResult.from_arrays,
     )
 
 

@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import os
 import warnings
 from pathlib import Path
 
-import pytest
-import yaml
+# One BLAS thread, as the CLI runs (cli.main.one_blas_thread), for the tests and the nodes they
+# start: the matrices are small, and the ROS tests' busy loops beside a second BLAS thread made
+# unrelated tests several times slower.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest  # noqa: E402
+import yaml  # noqa: E402
 
 from tail_buffet_ros.config.tail import TailConfig, _Loader, default_config_path, parse_config
 from tail_buffet_ros.quality import ResultWarning

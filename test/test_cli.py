@@ -240,3 +240,25 @@ def test_placement_two_sensors(coarse_control_config, capsys, tmp_path):
     assert len(s["greedy"]) == 2 and len(s["candidates"]) == 4
     assert s["greedy"][1]["reduction_pct"] > 0 and (tmp_path / "placement.png").stat().st_size > 0
     assert main([*command, "--n-sensors", "5"]) == 2
+
+
+def test_a_run_uses_one_blas_thread_unless_the_user_chose(monkeypatch):
+    """In-process (numpy loaded) the run's BLAS has one thread and the setting comes back
+    after it; a user's OMP_NUM_THREADS is left alone (the count stays as it was)."""
+    import numpy  # noqa: F401  (the in-process case: OpenBLAS already loaded)
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from tail_buffet_ros.cli.main import BLAS_THREAD_VARIABLES, one_blas_thread
+
+    def threads() -> set[int]:
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    with threadpool_limits(2, user_api="blas"):
+        for name in BLAS_THREAD_VARIABLES:
+            monkeypatch.delenv(name, raising=False)
+        with one_blas_thread():
+            assert threads() == {1}
+        assert threads() == {2}
+        monkeypatch.setenv("OMP_NUM_THREADS", "2")
+        with one_blas_thread():
+            assert threads() == {2}

@@ -15,8 +15,10 @@ subcommand's dependencies loaded up front.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -36,6 +38,9 @@ from . import (
     recover_cmd,
     sil_cmd,
 )
+
+#: The variables by which a user sets the BLAS threads; with none set a run uses one.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 #: Exit codes: bad input or a failed run; a run that completed with warnings under --strict.
 EXIT_ERROR, EXIT_WARNINGS = 2, 3
@@ -126,6 +131,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextlib.contextmanager
+def one_blas_thread():
+    """One BLAS thread unless the user chose (:data:`BLAS_THREAD_VARIABLES`), for this run and
+    the processes it starts. The dense algebra here is small (a few hundred states at most, the
+    DLM split over processes already), where a second thread gains nothing on a quiet machine
+    (FE solve 4.5-5.5 s either way) and, on a busy one, its spin-waiting costs a factor of 3-8
+    (a cached ``simulate`` 3.0-3.1 s with one thread, 19.5-23.6 s with two, at load 4 here)."""
+    if any(v in os.environ for v in BLAS_THREAD_VARIABLES):
+        yield
+        return
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # read when numpy loads, here and in children
+    if "numpy" not in sys.modules:
+        yield
+        return
+    from threadpoolctl import threadpool_limits  # numpy already loaded (main called in-process)
+
+    with threadpool_limits(1, user_api="blas"):
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tail-buffet``; returns the process exit code."""
     args = build_parser().parse_args(argv)
@@ -137,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.getLogger("skfem").setLevel(logging.WARNING)
     logging.getLogger("matplotlib").setLevel(logging.WARNING)
     cache.set_enabled(not args.no_cache)  # the one switch every builder reads
-    with collected() as warned:
+    with collected() as warned, one_blas_thread():
         try:
             args.tail = load_config(args.config)
             summary = COMMANDS[args.command][1](args)

@@ -10,21 +10,22 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, fields
-from typing import Callable
+from importlib.metadata import version
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
-import skfem
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
 from .. import __version__
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from ..io.resources import check_fe_memory
-from .assembly import assemble
-from .electrodes import ElectrodeSystem, build_electrode_system
-from .mesh import build_mesh, patch_corners, polygon_area
+from .mesh import patch_corners, polygon_area
+
+if TYPE_CHECKING:
+    from .electrodes import ElectrodeSystem
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +86,9 @@ class FEModel:
 
 def fe_cache_key(config: TailConfig) -> str:
     """Hash of everything that defines the FE solution."""
-    salt = f"{FE_SCHEMA}|{config.modal.n_modes_computed}|{__version__}|skfem{skfem.__version__}"
+    salt = (
+        f"{FE_SCHEMA}|{config.modal.n_modes_computed}|{__version__}|skfem{version('scikit-fem')}"
+    )
     return section_hash(config, FE_SECTIONS, salt)
 
 
@@ -162,6 +165,11 @@ def _open_circuit(
 def solve_fe_model(config: TailConfig, n_open: int | None = None) -> FEModel:
     """Build the FE model of ``config`` from scratch (see the module docstring); ``n_open``
     open-circuit frequencies (default ``modal.n_modes``; 0: none, for studies)."""
+    # The FE library and its assembly here, not at the top: a cached model never needs them.
+    from .assembly import assemble
+    from .electrodes import build_electrode_system
+    from .mesh import build_mesh
+
     check_fe_memory(config)  # refuse a mesh too big for this machine before allocating it
     t0 = time.perf_counter()
     tm = build_mesh(config)

@@ -10,11 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from skfem import MeshHex
 
 from ..exceptions import ConfigError
 from ..config.tail import TailConfig
+
+if TYPE_CHECKING:
+    from skfem import MeshHex
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,8 @@ def build_mesh(config: TailConfig) -> TailMesh:
     z_patch_top = z_top + t_p if "top" in faces else z_top
     z_patch_bottom = z_bottom - t_p if "bottom" in faces else z_bottom
     z_levels = np.unique([z_patch_bottom, z_bottom, z_top, z_patch_top])
+    from skfem import MeshHex  # here: the planform helpers need no FE library
+
     tensor = MeshHex.init_tensor(xi, y, z_levels)
     centre = tensor.p[:, tensor.t].mean(axis=1)
     in_host = np.abs(centre[2]) < t_host / 2

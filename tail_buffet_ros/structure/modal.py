@@ -11,12 +11,17 @@ points
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..config.tail import TailConfig
+from ..io import cache
 from .fe_model import FEModel, load_fe_model
-from .point_values import PointEvaluator
+
+if TYPE_CHECKING:
+    from .point_values import PointEvaluator
 
 
 def rayleigh_coefficients(
@@ -80,13 +85,24 @@ class ModalModel:
         )
 
 
+def _value_and_slope(a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    return a["value"], a["dx"]
+
+
 class Structure:
     """The tail's structural model: the cached FE solution plus point evaluation and truncation."""
 
     def __init__(self, config: TailConfig, fe: FEModel) -> None:
         self.config = config
         self.fe = fe
-        self.evaluator = PointEvaluator(fe.mesh_p, fe.mesh_t)
+
+    @cached_property
+    def evaluator(self) -> PointEvaluator:
+        """The FE basis at planform points (built on first use: skfem and its element finder
+        cost a second that a run on cached models never needs)."""
+        from .point_values import PointEvaluator
+
+        return PointEvaluator(self.fe.mesh_p, self.fe.mesh_t)
 
     @classmethod
     def from_config(cls, config: TailConfig) -> "Structure":
@@ -101,9 +117,19 @@ class Structure:
         Returns two (n_points, n_modes) arrays (m and 1 per unit modal coordinate).
         """
         n = n_modes or self.config.modal.n_modes
-        val, dx = self.evaluator.operators(xy)
         modes = self.fe.uz_modes[:, :n]
-        return val @ modes, dx @ modes
+        xy = np.asarray(xy, dtype=float)
+
+        def build() -> tuple[np.ndarray, np.ndarray]:
+            val, dx = self.evaluator.operators(xy)
+            return val @ modes, dx @ modes
+
+        # Cached by the mesh, the modes and the points themselves, so an FE model solved
+        # uncached (a layout study's) never meets another's values.
+        key = cache.digest("points", self.fe.mesh_p, self.fe.mesh_t, modes, xy)
+        return cache.cached(
+            "points", key, build, lambda r: {"value": r[0], "dx": r[1]}, _value_and_slope
+        )
 
     def modal_model(self, n_modes: int | None = None) -> ModalModel:
         """Eqs. (15)-(17) with ``n_modes`` (default ``modal.n_modes``) and Rayleigh damping."""

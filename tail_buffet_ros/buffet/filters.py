@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import least_squares
 
 from .pod import PODModes
 
@@ -156,6 +155,8 @@ def fit_spectral_factor(
     p0 = np.concatenate([den0, num0, [0.0]])
     num, den = model(p0)
     p0[-1] = 0.5 * np.median(log_p - np.log(np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2))
+    from scipy.optimize import least_squares  # here: cached filters never need it
+
     sol = least_squares(
         residual, p0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=MAX_NFEV * len(p0)
     )

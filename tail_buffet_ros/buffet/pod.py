@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from .spectra import CrossSpectrum
 
@@ -49,6 +48,8 @@ class PODModes:
 
 def tracked_eigenpairs(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (n_omega, N), continuous eigenvectors (n_omega, N, N) of Hermitian S(omega)."""
+    from scipy.optimize import linear_sum_assignment  # here: cached modes never need it
+
     n_w, N = S.shape[:2]
     lam = np.empty((n_w, N))
     vec = np.empty((n_w, N, N), dtype=complex)

@@ -199,3 +199,28 @@ def test_stability_sweep_is_rebuilt_when_an_input_changes(folder, monkeypatch):
         assert got.flutter_speed == fresh.flutter_speed != first.flutter_speed, what
         np.testing.assert_array_equal(got.eigenvalues, fresh.eigenvalues)
     assert len(calls) == 1 + 2 * len(changes)
+
+
+def test_a_fit_is_not_reused_for_another_table_of_the_same_config(tmp_path, monkeypatch):
+    """The fit is keyed by its GAF table too: a table with the same config but other values
+    (a study's stiffness scale moves an automatic k_max) gets its own fit, not the first's."""
+    import dataclasses
+
+    import numpy as np
+
+    from tail_buffet_ros.aero.gaf import GAFTable
+    from tail_buffet_ros.aero.model import cached_fit
+    from tail_buffet_ros.config.tail import load_config
+
+    monkeypatch.setenv("TAIL_BUFFET_CACHE", str(tmp_path))
+    cfg = load_config()
+    k = np.geomspace(0.01, 1.0, 12)
+    s = 1j * k[:, None, None]
+    base = np.array([[2.0, 0.3], [0.1, 1.5]])
+    table = GAFTable(k=k, Q=base + s * base.T + s / (s + 0.2), Q0=base + 0.0, b_ref=0.5)
+    other = dataclasses.replace(table, k=1.3 * k)
+    first = cached_fit(cfg, table, "roger", 2, True)
+    second = cached_fit(cfg, other, "roger", 2, True)
+    fresh = cached_fit(cfg, other, "roger", 2, True)  # now loaded: the same as built
+    assert not np.allclose(first.A1, second.A1)
+    np.testing.assert_array_equal(second.A1, fresh.A1)

@@ -48,8 +48,12 @@ class AeroModel:
 def cached_fit(
     config: TailConfig, table: GAFTable, method: str, n_lag: int, match_k0: bool
 ) -> RationalApproximation:
-    """Fit (or load) the rational approximation of ``table``; keyed by the config and settings."""
-    key = aero_cache_key(config, f"{RFA_SCHEMA}|{method}|{n_lag}|{match_k0}|{table.n_modes}")
+    """Fit (or load) the rational approximation of ``table``; keyed by the config, the settings
+    and the table itself (a study's scaled stiffness moves k_max: auto, not the config)."""
+    table_key = cache.digest(table.k, table.Q, table.Q0, table.b_ref)
+    key = aero_cache_key(
+        config, f"{RFA_SCHEMA}|{method}|{n_lag}|{match_k0}|{table.n_modes}|{table_key}"
+    )
     return cache.cached(
         "rfa",
         key,

@@ -198,7 +198,8 @@ def run_suite(
     ]
     cmd += ["--config", config] if config else []
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        # cwd: not a checkout (``python -m`` puts it ahead of PYTHONPATH).
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
     finally:
         watch.stopped.set()
         for h in hogs:

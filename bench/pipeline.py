@@ -42,7 +42,9 @@ def timed(code: Path, cache: str, args: list[str], ok: tuple[int, ...] = (0,)) -
     env = dict(os.environ, PYTHONPATH=str(code), TAIL_BUFFET_CACHE=cache)
     cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", *args]
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900)
+    # cwd: the cache folder, since ``python -m`` puts the working directory first on the
+    # path, ahead of PYTHONPATH (run from a checkout, both sides would run that checkout).
+    done = subprocess.run(cmd, env=env, cwd=cache, capture_output=True, text=True, timeout=900)
     seconds = time.perf_counter() - t0
     if done.returncode not in ok:
         raise SystemExit(

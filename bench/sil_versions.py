@@ -40,8 +40,10 @@ def one_run(code: Path, duration: float) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as out:
         cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--mode", "realtime"]
         cmd += ["--open-loop-s", "0", "--closed-loop-s", str(duration), "--out", out]
+        # cwd: not a checkout, since ``python -m`` puts the working directory ahead of
+        # PYTHONPATH (run from one, both sides would run that checkout's code).
         done = subprocess.run(
-            [*cmd, "--json", "-q"], env=env, capture_output=True, text=True, timeout=600
+            [*cmd, "--json", "-q"], env=env, cwd=out, capture_output=True, text=True, timeout=600
         )
     if done.returncode != 0:
         raise SystemExit(f"{code}: sil failed:\n{done.stderr[-2000:]}")

@@ -15,6 +15,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/studies", glob("config/studies/*.yaml")),
     ],
     install_requires=[
         "numpy",
@@ -26,6 +27,8 @@ setup(
         "slycot",
         "matplotlib",
         "PyYAML",
+        "dask",
+        "distributed",
         "setuptools",
     ],
     python_requires=">=3.10",

@@ -1,0 +1,210 @@
+"""One point of a design study: the base tail at other flight, buffet, structural and sensor
+values, its open-loop aeroelastic margins and its controller's figures.
+
+The point's config is the base one with the axes' values (``dataclasses.replace``); stiffness and
+damping scale factors act on the modal model (Monte Carlo on Eqs. 8 and 15): the FE model's
+natural frequencies scaled by sqrt(s_K) (K = diag(omega^2) times s_K, mass-normalised mode shapes
+and the piezo coupling B_piezo of Eq. 17 held), the damping ratios of Eq. (8) by s_C (so
+C = a M + b K times s_C). The base FE model is computed once and passed in (scattered to the
+workers); a point solves no FE problem.
+
+A point never raises: a failure is its row's ``error`` (the study goes on).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from ..config.tail import TailConfig
+from ..control_design.tuning import Tuned
+from ..structure.fe_model import FEModel
+
+#: Figures of a point, in the order of the results' columns (the patch voltages follow).
+METRICS = (
+    "open_loop_stable",
+    "max_real_open_loop",
+    "flutter_speed",
+    "flutter_margin",
+    "divergence_speed",
+    "divergence_margin",
+    "closed_loop_stable",
+    "max_real_eigenvalue",
+    "spillover_stable",
+    "rms_open",
+    "rms_closed",
+    "reduction_pct",
+    "max_3sigma_voltage",
+    "saturation_fraction",
+    "delay_margin_s",
+    "rho",
+)
+
+
+def point_config(base: TailConfig, point: dict[str, float]) -> TailConfig:
+    """``base`` with the point's flight, buffet, sensor and damping values (the stiffness scale
+    acts on the FE model: :func:`scaled_fe`)."""
+    a, b, c, d = base.aero, base.buffet, base.control, base.damping
+    aero = dataclasses.replace(
+        a,
+        airspeed=point.get("airspeed", a.airspeed),
+        air_density=point.get("air_density", a.air_density),
+        mach=point.get("mach", a.mach),
+    )
+    synthetic = dataclasses.replace(
+        b.synthetic,
+        cp_rms=point.get("cp_rms", b.synthetic.cp_rms),
+        peak_frequency_parameter=point.get(
+            "peak_frequency_parameter", b.synthetic.peak_frequency_parameter
+        ),
+    )
+    s_C = point.get("damping_scale", 1.0)
+    ratios = tuple(s_C * r for r in d.ratios)
+    if max(ratios) >= 1:
+        raise ValueError(
+            f"damping_scale {s_C:g}: damping ratios {list(ratios)} reach critical damping"
+        )
+    return dataclasses.replace(
+        base,
+        aero=aero,
+        buffet=dataclasses.replace(b, synthetic=synthetic),
+        control=dataclasses.replace(c, sensor_noise=point.get("sensor_noise", c.sensor_noise)),
+        damping=dataclasses.replace(d, ratios=ratios),
+    )
+
+
+def scaled_fe(fe: FEModel, stiffness_scale: float) -> FEModel:
+    """The FE model with its stiffness times ``stiffness_scale``: frequencies times its square
+    root, static deflections divided by it, the mass-normalised modes kept."""
+    if stiffness_scale == 1.0:
+        return fe
+    root = math.sqrt(stiffness_scale)
+    return dataclasses.replace(
+        fe,
+        freq_hz=fe.freq_hz * root,
+        freq_open_hz=fe.freq_open_hz * root,
+        static_uz=fe.static_uz / stiffness_scale,
+    )
+
+
+def _margin(speed: float | None, airspeed: float) -> float | None:
+    """Speed margin V_crit / V - 1 (None: no instability in the sweep)."""
+    return None if speed is None else speed / airspeed - 1.0
+
+
+def saturation_fraction(rms_V: np.ndarray, voltage_limit: float) -> float:
+    """Fraction of time the most-loaded patch's Gaussian command exceeds the limit:
+    P(|V| > V_lim) = erfc(V_lim / (sqrt(2) sigma))."""
+    sigma = float(np.max(rms_V)) if np.size(rms_V) else 0.0
+    if not np.isfinite(sigma):
+        return 1.0
+    return math.erfc(voltage_limit / (math.sqrt(2) * sigma)) if sigma > 0 else 0.0
+
+
+def evaluate_point(
+    base: TailConfig,
+    fe: FEModel,
+    point: dict[str, float],
+    fixed: Tuned | None,
+    spillover: bool = True,
+) -> dict[str, Any]:
+    """The figures of ``point`` (:data:`METRICS`, ``v3sigma_<patch>``, ``warnings``, ``error``,
+    ``seconds``): with the controller ``fixed`` (designed at the base point) or, when None,
+    one tuned at the point."""
+    from ..quality import collected
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = dict(point)
+    with collected() as warned:
+        try:
+            row.update(_figures(base, fe, point, fixed, spillover))
+            row["error"] = ""
+        except Exception as err:  # noqa: BLE001 - a failed point is a row, not a stopped study
+            last = traceback.extract_tb(err.__traceback__)[-1]
+            row["error"] = f"{type(err).__name__}: {err} ({last.name}:{last.lineno})"
+    row["warnings"] = " | ".join(warned)
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _figures(
+    base: TailConfig, fe: FEModel, point: dict[str, float], fixed: Tuned | None, spillover: bool
+) -> dict[str, Any]:
+    from ..aero.aeroelastic import divergence_speed, stability_sweep
+    from ..control_design.synthesis import design
+    from ..control_design.tail_design import (
+        control_problem,
+        design_evaluation,
+        loop_margins,
+        tuned_controller,
+    )
+    from ..io import cache
+    from ..metrics import reduction, three_sigma
+    from ..structure.modal import Structure
+
+    cfg = point_config(base, point)
+    s_K = point.get("stiffness_scale", 1.0)
+    structure = Structure(cfg, scaled_fe(fe, s_K))
+    problem = control_problem(cfg, structure=structure)
+    a, sw = problem.aero, cfg.aero.sweep
+    V = cfg.aero.airspeed
+    open_eig = a.system().eigenvalues
+    sweep = stability_sweep(
+        a.modal, a.rfa, cfg.aero.air_density, a.table.b_ref, np.linspace(sw.v_min, sw.v_max, sw.n)
+    )
+    V_div = divergence_speed(a.modal, a.table.Q0, cfg.aero.air_density)
+    evaluate = design_evaluation(cfg)
+    rms_open = evaluate(problem.plant, design(problem.plant, "off", 1.0)).rms_A
+    if fixed is None:
+        # The design cache is keyed by the config, which does not hold the stiffness scale.
+        if s_K != 1.0:
+            with cache.disabled():
+                tuned = tuned_controller(cfg, problem)
+        else:
+            tuned = tuned_controller(cfg, problem)
+    else:
+        st = evaluate(problem.plant, fixed.controller)
+        tuned = Tuned(fixed.controller, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
+    st = tuned.stats
+    margins = loop_margins(cfg, problem, tuned)
+    spill = _spillover(cfg, structure, tuned) if spillover else None
+    out = {
+        "open_loop_stable": bool(np.all(open_eig.real < 0)),
+        "max_real_open_loop": float(np.max(open_eig.real)),
+        "flutter_speed": sweep.flutter_speed,
+        "flutter_margin": _margin(sweep.flutter_speed, V),
+        "divergence_speed": V_div,
+        "divergence_margin": _margin(V_div, V),
+        "closed_loop_stable": bool(margins["closed_loop_stable"] and st.stable),
+        "max_real_eigenvalue": margins["max_real_eigenvalue"],
+        "spillover_stable": spill,
+        "rms_open": rms_open,
+        "rms_closed": st.rms_A if st.stable else None,
+        "reduction_pct": 100 * reduction(rms_open, st.rms_A) if st.stable else None,
+        "max_3sigma_voltage": st.max_3sigma_V if st.stable else None,
+        "saturation_fraction": saturation_fraction(st.rms_V, cfg.control.voltage_limit),
+        "delay_margin_s": margins["delay_margin_s"],
+        "rho": tuned.controller.rho,
+    }
+    for name, v in zip((p.name for p in cfg.patches), np.atleast_1d(st.rms_V)):
+        out[f"v3sigma_{name}"] = float(three_sigma(v)) if st.stable else None
+    return out
+
+
+def _spillover(cfg: TailConfig, structure, tuned: Tuned, factor: int = 2) -> bool | None:
+    """Stability of the design on the plant with ``factor`` times the modes, on the sampled loop
+    (``tail_design.spillover_check``'s test, on the point's own structure: that function builds
+    the FE model of the config, which does not hold the stiffness scale); None where it has no
+    meaning (full state) or the modes were not computed."""
+    from ..control_design.tail_design import control_problem, design_evaluation
+
+    n_big = factor * cfg.modal.n_modes
+    if tuned.controller.full_state or n_big > len(structure.fe.freq_hz):
+        return None
+    big = control_problem(cfg, n_modes=n_big, structure=structure)
+    return bool(design_evaluation(cfg)(big.plant, tuned.controller).stable)

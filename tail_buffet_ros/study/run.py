@@ -1,0 +1,363 @@
+"""A design study on Dask (``tail-buffet study``): the points of a spec evaluated on a
+``distributed`` cluster, cached one by one, written as they finish.
+
+* Shared inputs are built once on the client: the base config with its GAF reduced frequencies
+  fixed (``layout.study_base``, so that every point reuses the same DLM influence matrices),
+  its FE model (scattered to the workers: no point solves an FE problem), the DLM influence
+  matrices of every Mach number on the grid (into the model cache, where the workers load them
+  from; a worker without that cache folder builds them once and caches them itself) and, for a
+  ``fixed`` study, the base point's tuned controller (scattered).
+* Each point is cached (``study-point`` entries of :mod:`..io.cache`) under a hash of the base
+  config, the point and the study's options, by the client as it arrives: an interrupted study
+  resumes with the missing points only; the rows finished before Ctrl-C are in results.csv.
+* Workers are processes with one thread and one BLAS thread each (:func:`one_blas_thread_plugin`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import json
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from .. import __version__
+from ..config.study import AXES, StudySpec, study_points
+from ..config.tail import TailConfig, section_hash
+from ..control_design.tuning import Tuned
+from ..io import cache
+from ..structure.fe_model import FEModel
+from .point import METRICS, evaluate_point
+
+log = logging.getLogger(__name__)
+
+POINT_SCHEMA = "study-point-1"
+#: Percentiles of the summary and the histograms.
+PERCENTILES = (5, 50, 95)
+TRAILING_COLUMNS = ("warnings", "error", "seconds")
+
+
+@dataclass(frozen=True)
+class StudyInputs:
+    """What every point shares: the base config (GAF frequencies fixed), its FE model and, for
+    a ``fixed`` study, the base point's controller."""
+
+    base: TailConfig
+    fe: FEModel
+    fixed: Tuned | None
+
+
+@dataclass
+class StudyResult:
+    """Rows in point order, how many were loaded from the cache and how many computed."""
+
+    rows: list[dict[str, Any]]
+    columns: list[str]
+    n_cached: int
+    n_computed: int
+    seconds: float
+
+
+def prepare_inputs(study: StudySpec, config: TailConfig) -> StudyInputs:
+    """Build the shared inputs on the client (module docstring)."""
+    from ..aero.gaf import gaf_table
+    from ..control_design.layout import study_base
+    from ..control_design.tail_design import control_problem, tuned_controller
+    from ..structure.modal import Structure
+
+    base = study_base(config)
+    structure = Structure.from_config(base)
+    mach = study.axes.mach
+    for m in sorted(set(mach.values)) if mach is not None and not mach.random else ():
+        cfg = dataclasses.replace(base, aero=dataclasses.replace(base.aero, mach=m))
+        gaf_table(cfg, structure, base.modal.n_modes)  # its influence matrices into the cache
+    fixed = None
+    if study.controller == "fixed":
+        fixed = tuned_controller(base, control_problem(base, structure=structure))
+    return StudyInputs(base, structure.fe, fixed)
+
+
+def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) -> str:
+    """The cache key of a point: the whole base config, the point, the options."""
+    names = [f.name for f in dataclasses.fields(inputs.base)]
+    salt = json.dumps(
+        {
+            "point": point,
+            "controller": study.controller,
+            "spillover": study.spillover,
+            "schema": POINT_SCHEMA,
+            "version": __version__,
+        },
+        sort_keys=True,
+    )
+    return section_hash(inputs.base, names, salt)
+
+
+def result_columns(config: TailConfig, study: StudySpec) -> list[str]:
+    """``index``, the axes, the metrics, each patch's 3-sigma voltage, warnings, error, time."""
+    axes = [n for n in AXES if n in study.axes.given()]
+    patches = [f"v3sigma_{p.name}" for p in config.patches]
+    return ["index", *axes, *METRICS, *patches, *TRAILING_COLUMNS]
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)  # the exact float, read back bit for bit
+    return value
+
+
+class _ResultsFile:
+    """results.csv, a row appended (and flushed) as each point finishes."""
+
+    def __init__(self, path: Path, columns: list[str]) -> None:
+        self.path, self.columns = path, columns
+        self._handle = path.open("w", newline="")
+        self._writer = csv.DictWriter(self._handle, columns, extrasaction="ignore")
+        self._writer.writeheader()
+
+    def append(self, row: dict[str, Any]) -> None:
+        self._writer.writerow({k: _cell(row.get(k)) for k in self.columns})
+        self._handle.flush()
+
+    def close(self) -> None:
+        self._handle.close()
+
+
+def write_results(path: Path, columns: list[str], rows: list[dict[str, Any]]) -> Path:
+    """results.csv of ``rows`` (atomically: a finished file replaces the growing one)."""
+    tmp = path.with_suffix(".csv.tmp")
+    out = _ResultsFile(tmp, columns)
+    for row in rows:
+        out.append(row)
+    out.close()
+    tmp.replace(path)
+    return path
+
+
+def _load_point(key: str) -> dict[str, Any] | None:
+    arrays = cache.load("study-point", key)
+    return None if arrays is None else json.loads(str(arrays["row"]))
+
+
+def _save_point(key: str, row: dict[str, Any]) -> None:
+    if not row.get("error"):  # a failed point is tried again when the study resumes
+        cache.save("study-point", key, {"row": np.array(json.dumps(row))})
+
+
+def run_study(
+    study: StudySpec,
+    config: TailConfig,
+    out_dir: Path,
+    client: Any = None,
+    resume: bool = True,
+    progress: bool = False,
+) -> StudyResult:
+    """Evaluate every point of ``study`` on ``client`` (a ``distributed.Client``; None: in
+    this process, one after the other), writing ``out_dir``/results.csv as points finish.
+
+    ``resume``: points found in the cache are not recomputed. Ctrl-C (KeyboardInterrupt) cancels
+    the running points and leaves the finished rows in results.csv.
+    """
+    t0 = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    points = study_points(study)
+    inputs = prepare_inputs(study, config)
+    keys = [point_key(inputs, study, p) for p in points]
+    columns = result_columns(inputs.base, study)
+    rows: dict[int, dict[str, Any]] = {}
+    if resume:
+        for i, key in enumerate(keys):
+            row = _load_point(key)
+            if row is not None:
+                rows[i] = row
+    n_cached = len(rows)
+    missing = [i for i in range(len(points)) if i not in rows]
+    log.info(
+        "study: %d points, %d from the cache, %d to compute", len(points), n_cached, len(missing)
+    )
+    results = _ResultsFile(out_dir / "results.csv", columns)
+    for i in sorted(rows):
+        results.append({"index": i, **rows[i]})
+
+    def finished(i: int, row: dict[str, Any]) -> None:
+        rows[i] = row
+        _save_point(keys[i], row)
+        results.append({"index": i, **row})
+
+    try:
+        if client is None:
+            for i in missing:
+                finished(
+                    i,
+                    evaluate_point(
+                        inputs.base, inputs.fe, points[i], inputs.fixed, study.spillover
+                    ),
+                )
+        elif missing:
+            _run_distributed(client, inputs, study, points, keys, missing, finished, progress)
+    finally:
+        results.close()
+        ordered = [{"index": i, **rows[i]} for i in sorted(rows)]
+        write_results(out_dir / "results.csv", columns, ordered)
+    return StudyResult(
+        rows=ordered,
+        columns=columns,
+        n_cached=n_cached,
+        n_computed=len(missing),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _run_distributed(client, inputs, study, points, keys, missing, finished, progress) -> None:
+    from distributed import as_completed
+
+    base, fe = client.scatter([inputs.base, inputs.fe], broadcast=True)
+    fixed = None if inputs.fixed is None else client.scatter(inputs.fixed, broadcast=True)
+    futures = {}
+    for i in missing:
+        future = client.submit(
+            evaluate_point,
+            base,
+            fe,
+            points[i],
+            fixed,
+            study.spillover,
+            key=f"study-point-{keys[i][:24]}",
+            retries=0,
+        )
+        futures[future] = i
+    bar = _progress_bar(client, list(futures)) if progress else None
+    try:
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                row = future.result()
+            except Exception as err:  # noqa: BLE001 - a worker lost, not the point's own error
+                row = {**points[i], "error": f"{type(err).__name__}: {err}", "warnings": ""}
+            finished(i, row)
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+    finally:
+        if bar is not None:
+            bar.join(timeout=5)
+
+
+def _progress_bar(client, futures):
+    """Dask's text progress bar of ``futures``, on stderr (stdout holds --json), in a thread."""
+    import threading
+
+    from distributed.diagnostics.progressbar import TextProgressBar
+
+    class StderrBar(TextProgressBar):
+        def _draw_bar(self, remaining, all, **kwargs):
+            with contextlib.redirect_stdout(sys.stderr):
+                super()._draw_bar(remaining, all, **kwargs)
+
+        def _draw_stop(self, **kwargs):
+            with contextlib.redirect_stdout(sys.stderr):
+                super()._draw_stop(**kwargs)
+            sys.stderr.write("\n")
+
+    thread = threading.Thread(
+        target=StderrBar, args=(futures,), kwargs={"scheduler": client.scheduler.address}
+    )
+    thread.daemon = True
+    thread.start()
+    return thread
+
+
+def one_blas_thread_plugin():
+    """A worker plugin: one BLAS thread per worker process (``layout.one_blas_thread``), also
+    on workers that join a running cluster (built here: distributed is imported when used)."""
+    from distributed import WorkerPlugin
+
+    class OneBlasThread(WorkerPlugin):
+        idempotent = True
+        name = "tail-buffet-one-blas-thread"
+
+        def setup(self, worker) -> None:
+            from ..control_design.layout import one_blas_thread
+
+            one_blas_thread()
+
+    return OneBlasThread()
+
+
+@contextlib.contextmanager
+def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
+    """A ``distributed.Client``: of a new LocalCluster of ``workers`` single-threaded processes
+    on 127.0.0.1 (no dashboard), or of the scheduler at ``tcp://HOST:PORT``; every worker runs
+    one BLAS thread."""
+    from distributed import Client, LocalCluster
+
+    if scheduler == "local":
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+    else:
+        cluster, client = None, Client(scheduler, timeout=30)
+    try:
+        client.register_plugin(one_blas_thread_plugin())
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
+    """summary.json: counts, stability fractions, percentiles of every numeric metric."""
+    ok = [r for r in result.rows if not r.get("error")]
+    failed = [r for r in result.rows if r.get("error")]
+
+    def fraction(name: str) -> float | None:
+        vals = [r[name] for r in ok if r.get(name) is not None]
+        return sum(map(bool, vals)) / len(vals) if vals else None
+
+    stats = {}
+    numeric = [c for c in result.columns if c in METRICS or c.startswith("v3sigma_")]
+    for name in numeric:
+        vals = np.array(
+            [r[name] for r in ok if isinstance(r.get(name), (int, float))], dtype=float
+        )
+        vals = vals[np.isfinite(vals)]
+        if vals.size:
+            stats[name] = {
+                "n": int(vals.size),
+                "mean": float(vals.mean()),
+                "min": float(vals.min()),
+                "max": float(vals.max()),
+                **{f"p{q}": float(np.percentile(vals, q)) for q in PERCENTILES},
+            }
+    per_s = result.n_computed / result.seconds if result.seconds > 0 else math.nan
+    return {
+        "controller_mode": study.controller,
+        "n_points": len(result.rows),
+        "n_failed": len(failed),
+        "n_cached": result.n_cached,
+        "n_computed": result.n_computed,
+        "seconds": result.seconds,
+        "points_per_second": per_s,
+        "open_loop_stable_fraction": fraction("open_loop_stable"),
+        "closed_loop_stable_fraction": fraction("closed_loop_stable"),
+        "spillover_stable_fraction": fraction("spillover_stable"),
+        "failed": [{"index": r["index"], "error": r["error"]} for r in failed[:20]],
+        "metrics": stats,
+    }

@@ -46,8 +46,10 @@ def _loaded(*argv: str) -> list[str]:
 def test_help_loads_no_numerical_library():
     assert _loaded("--help") == []
     assert _loaded("design", "--help") == []
+    assert _loaded("study", "--help") == []
 
 
 def test_an_argument_error_loads_no_numerical_library():
     assert _loaded("design", "--controller", "pid") == []
     assert _loaded("sil", "--namespace", "no-slash") == []
+    assert _loaded("study", "--spec", "s.yaml", "--scheduler", "http://host:1") == []

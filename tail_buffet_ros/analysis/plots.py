@@ -507,3 +507,97 @@ def plot_layout_pareto(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
+
+
+#: Titles and colour maps of a design study's heat maps (``tail-buffet study``).
+STUDY_MAPS = {
+    "reduction_pct": ("rms reduction at A (%)", "viridis", None),
+    "closed_loop_stable": ("closed loop stable (fraction)", "RdYlGn", (0.0, 1.0)),
+    "spillover_stable": ("stable with twice the modes (fraction)", "RdYlGn", (0.0, 1.0)),
+}
+
+
+def plot_study_heatmaps(
+    path: Path,
+    x_name: str,
+    y_name: str,
+    grids: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+) -> Path:
+    """One heat map per metric of ``grids`` ({metric: (x values, y values, grid[y, x])}) over two
+    axes of a study (grey: no value, e.g. every point there failed)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(grids), figsize=(4.6 * len(grids), 4.0), squeeze=False)
+    for ax, (metric, (xs, ys, grid)) in zip(axes[0], grids.items()):
+        title, cmap, limits = STUDY_MAPS.get(metric, (metric, "viridis", None))
+        if limits is not None:
+            vmin, vmax = limits
+        elif np.isfinite(grid).any():
+            vmin, vmax = np.nanmin(grid), np.nanmax(grid)
+        else:
+            vmin, vmax = 0.0, 1.0
+        ax.set_facecolor("0.85")
+        im = ax.imshow(
+            grid,
+            origin="lower",
+            aspect="auto",
+            cmap=cmap,
+            vmin=vmin,
+            vmax=vmax,
+            extent=(-0.5, len(xs) - 0.5, -0.5, len(ys) - 0.5),
+        )
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7)
+        ax.set_xticks(range(len(xs)), [f"{v:.4g}" for v in xs], fontsize=7)
+        ax.set_yticks(range(len(ys)), [f"{v:.4g}" for v in ys], fontsize=7)
+        ax.set_xlabel(x_name)
+        ax.set_ylabel(y_name)
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax)
+    return _save(fig, path)
+
+
+def plot_study_histograms(
+    path: Path, values: dict[str, Sequence[float]], percentiles: Sequence[float]
+) -> Path:
+    """Histograms of Monte Carlo metrics, the ``percentiles`` marked."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(values), figsize=(4.2 * len(values), 3.6), squeeze=False)
+    for ax, (name, v) in zip(axes[0], values.items()):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        ax.hist(v, bins=max(5, min(40, v.size // 5)), color="0.6", edgecolor="k", lw=0.4)
+        for q, p in zip(percentiles, np.percentile(v, percentiles)):
+            ax.axvline(p, color="r", ls="--", lw=0.8)
+            ax.annotate(
+                f"p{q:g} {p:.3g}",
+                (p, 0.95),
+                xycoords=("data", "axes fraction"),
+                rotation=90,
+                fontsize=7,
+                ha="right",
+                va="top",
+            )
+        ax.set_xlabel(name)
+        ax.set_ylabel("points")
+        ax.set_title(f"{v.size} samples", fontsize=9)
+    return _save(fig, path)
+
+
+def plot_fixed_vs_redesigned(
+    path: Path, fixed: Sequence[float], redesigned: Sequence[float], label: str
+) -> Path:
+    """Each point's rms reduction with the base point's controller against a controller tuned
+    at the point (the diagonal: no loss from keeping the base design)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.6, 4.4))
+    f, r = np.asarray(fixed, dtype=float), np.asarray(redesigned, dtype=float)
+    ax.plot(r, f, "o", ms=4, alpha=0.7)
+    both = np.concatenate([f[np.isfinite(f)], r[np.isfinite(r)]])
+    if both.size:
+        lo, hi = both.min(), both.max()
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+    ax.set_xlabel(f"redesigned at the point: {label}")
+    ax.set_ylabel(f"fixed (base design): {label}")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

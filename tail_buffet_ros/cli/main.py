@@ -35,6 +35,7 @@ from . import (
     placement_cmd,
     recover_cmd,
     sil_cmd,
+    study_cmd,
 )
 
 #: Exit codes: bad input or a failed run; a run that completed with warnings under --strict.
@@ -77,6 +78,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "actuator layout study: patch grids within an added-mass budget, screened and verified",
         layout_cmd.run_layout,
         layout_cmd.add_arguments,
+    ),
+    "study": (
+        "design study on Dask: flight envelope, robustness and Monte Carlo over a spec's axes",
+        study_cmd.run_study_command,
+        study_cmd.add_arguments,
     ),
     "sil": (
         "ROS 2 software-in-the-loop run: plant, controller and recorder nodes, then analysis",

@@ -48,6 +48,32 @@ MAX_POINTS = 100_000
 #: A normal axis must keep its draws inside the axis range to this many standard deviations.
 NORMAL_SIGMAS = 5.0
 CONTROLLER_MODES = ("fixed", "redesign")
+#: What a point reports beside, with ``compare_redesign``.
+REDESIGN_METRICS = (
+    "redesign_closed_loop_stable",
+    "redesign_reduction_pct",
+    "redesign_max_3sigma_voltage",
+)
+#: What each point reports (the results' columns after the axes; each patch's 3-sigma voltage
+#: ``v3sigma_<patch>`` follows), see :func:`tail_buffet_ros.study.point.evaluate_point`.
+POINT_METRICS = (
+    "open_loop_stable",
+    "max_real_open_loop",
+    "flutter_speed",
+    "flutter_margin",
+    "divergence_speed",
+    "divergence_margin",
+    "closed_loop_stable",
+    "max_real_eigenvalue",
+    "spillover_stable",
+    "rms_open",
+    "rms_closed",
+    "reduction_pct",
+    "max_3sigma_voltage",
+    "saturation_fraction",
+    "delay_margin_s",
+    "rho",
+)
 
 
 @dataclass(frozen=True)
@@ -101,7 +127,8 @@ class Plots:
 
     heatmap_axes: tuple[str, str] | None = spec(None, choices=tuple(AXES))
     histograms: tuple[str, ...] = spec(
-        ("reduction_pct", "max_3sigma_voltage", "flutter_margin"), max_len=20
+        ("reduction_pct", "max_3sigma_voltage", "flutter_margin"),
+        choices=POINT_METRICS,
     )
 
 
@@ -115,6 +142,8 @@ class StudySpec:
     samples: int = spec(0, lo=0, hi=MAX_POINTS)
     seed: int = spec(0, lo=0)
     spillover: bool = spec(True)  # each point's design on the plant with twice the modes
+    #: With ``controller: fixed``, also tune a design at each point (``redesign_*`` columns).
+    compare_redesign: bool = spec(False)
     plots: Plots = spec(Plots())
     description: str = spec("", max_len=10000)
 
@@ -125,6 +154,8 @@ class StudySpec:
             raise ValueError(f"axes {', '.join(random)} are random: give samples >= 1")
         if self.samples and not random:
             raise ValueError(f"samples = {self.samples} but no axis is random")
+        if self.compare_redesign and self.controller != "fixed":
+            raise ValueError("compare_redesign needs controller: fixed")
         n = self.n_points
         if n > MAX_POINTS:
             raise ValueError(f"{n} points; allowed: at most {MAX_POINTS}")

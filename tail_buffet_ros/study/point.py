@@ -13,6 +13,7 @@ A point never raises: a failure is its row's ``error`` (the study goes on).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -24,26 +25,6 @@ import numpy as np
 from ..config.tail import TailConfig
 from ..control_design.tuning import Tuned
 from ..structure.fe_model import FEModel
-
-#: Figures of a point, in the order of the results' columns (the patch voltages follow).
-METRICS = (
-    "open_loop_stable",
-    "max_real_open_loop",
-    "flutter_speed",
-    "flutter_margin",
-    "divergence_speed",
-    "divergence_margin",
-    "closed_loop_stable",
-    "max_real_eigenvalue",
-    "spillover_stable",
-    "rms_open",
-    "rms_closed",
-    "reduction_pct",
-    "max_3sigma_voltage",
-    "saturation_fraction",
-    "delay_margin_s",
-    "rho",
-)
 
 
 def point_config(base: TailConfig, point: dict[str, float]) -> TailConfig:
@@ -112,17 +93,19 @@ def evaluate_point(
     point: dict[str, float],
     fixed: Tuned | None,
     spillover: bool = True,
+    compare: bool = False,
 ) -> dict[str, Any]:
-    """The figures of ``point`` (:data:`METRICS`, ``v3sigma_<patch>``, ``warnings``, ``error``,
-    ``seconds``): with the controller ``fixed`` (designed at the base point) or, when None,
-    one tuned at the point."""
+    """The figures of ``point`` (``config.study.POINT_METRICS``, ``v3sigma_<patch>``,
+    ``warnings``, ``error``, ``seconds``): with the controller ``fixed`` (designed at the base
+    point) or, when None, one tuned at the point; ``compare``: with ``fixed``, the reduction,
+    stability and voltage of a design tuned at the point beside (``redesign_*``)."""
     from ..quality import collected
 
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(point)
     with collected() as warned:
         try:
-            row.update(_figures(base, fe, point, fixed, spillover))
+            row.update(_figures(base, fe, point, fixed, spillover, compare))
             row["error"] = ""
         except Exception as err:  # noqa: BLE001 - a failed point is a row, not a stopped study
             last = traceback.extract_tb(err.__traceback__)[-1]
@@ -133,7 +116,12 @@ def evaluate_point(
 
 
 def _figures(
-    base: TailConfig, fe: FEModel, point: dict[str, float], fixed: Tuned | None, spillover: bool
+    base: TailConfig,
+    fe: FEModel,
+    point: dict[str, float],
+    fixed: Tuned | None,
+    spillover: bool,
+    compare: bool,
 ) -> dict[str, Any]:
     from ..aero.aeroelastic import divergence_speed, stability_sweep
     from ..control_design.synthesis import design
@@ -160,13 +148,14 @@ def _figures(
     V_div = divergence_speed(a.modal, a.table.Q0, cfg.aero.air_density)
     evaluate = design_evaluation(cfg)
     rms_open = evaluate(problem.plant, design(problem.plant, "off", 1.0)).rms_A
-    if fixed is None:
+
+    def redesigned() -> Tuned:
         # The design cache is keyed by the config, which does not hold the stiffness scale.
-        if s_K != 1.0:
-            with cache.disabled():
-                tuned = tuned_controller(cfg, problem)
-        else:
-            tuned = tuned_controller(cfg, problem)
+        with cache.disabled() if s_K != 1.0 else contextlib.nullcontext():
+            return tuned_controller(cfg, problem)
+
+    if fixed is None:
+        tuned = redesigned()
     else:
         st = evaluate(problem.plant, fixed.controller)
         tuned = Tuned(fixed.controller, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
@@ -191,6 +180,14 @@ def _figures(
         "delay_margin_s": margins["delay_margin_s"],
         "rho": tuned.controller.rho,
     }
+    if compare and fixed is not None:
+        other = redesigned()
+        ok = other.stats.stable
+        out["redesign_closed_loop_stable"] = bool(
+            ok and loop_margins(cfg, problem, other)["closed_loop_stable"]
+        )
+        out["redesign_reduction_pct"] = 100 * other.reduction if ok else None
+        out["redesign_max_3sigma_voltage"] = other.stats.max_3sigma_V if ok else None
     for name, v in zip((p.name for p in cfg.patches), np.atleast_1d(st.rms_V)):
         out[f"v3sigma_{name}"] = float(three_sigma(v)) if st.stable else None
     return out

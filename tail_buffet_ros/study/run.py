@@ -30,12 +30,18 @@ from typing import Any, Iterator
 import numpy as np
 
 from .. import __version__
-from ..config.study import AXES, StudySpec, study_points
+from ..config.study import (
+    AXES,
+    POINT_METRICS as METRICS,
+    REDESIGN_METRICS,
+    StudySpec,
+    study_points,
+)
 from ..config.tail import TailConfig, section_hash
 from ..control_design.tuning import Tuned
 from ..io import cache
 from ..structure.fe_model import FEModel
-from .point import METRICS, evaluate_point
+from .point import evaluate_point
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +99,7 @@ def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) ->
             "point": point,
             "controller": study.controller,
             "spillover": study.spillover,
+            "compare_redesign": study.compare_redesign,
             "schema": POINT_SCHEMA,
             "version": __version__,
         },
@@ -105,7 +112,8 @@ def result_columns(config: TailConfig, study: StudySpec) -> list[str]:
     """``index``, the axes, the metrics, each patch's 3-sigma voltage, warnings, error, time."""
     axes = [n for n in AXES if n in study.axes.given()]
     patches = [f"v3sigma_{p.name}" for p in config.patches]
-    return ["index", *axes, *METRICS, *patches, *TRAILING_COLUMNS]
+    compared = REDESIGN_METRICS if study.compare_redesign else ()
+    return ["index", *axes, *METRICS, *compared, *patches, *TRAILING_COLUMNS]
 
 
 def _cell(value: Any) -> Any:
@@ -197,12 +205,15 @@ def run_study(
     try:
         if client is None:
             for i in missing:
-                finished(
-                    i,
-                    evaluate_point(
-                        inputs.base, inputs.fe, points[i], inputs.fixed, study.spillover
-                    ),
+                row = evaluate_point(
+                    inputs.base,
+                    inputs.fe,
+                    points[i],
+                    inputs.fixed,
+                    study.spillover,
+                    study.compare_redesign,
                 )
+                finished(i, row)
         elif missing:
             _run_distributed(client, inputs, study, points, keys, missing, finished, progress)
     finally:
@@ -232,6 +243,7 @@ def _run_distributed(client, inputs, study, points, keys, missing, finished, pro
             points[i],
             fixed,
             study.spillover,
+            study.compare_redesign,
             key=f"study-point-{keys[i][:24]}",
             retries=0,
         )
@@ -322,6 +334,26 @@ def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
             cluster.close()
 
 
+def heatmap_grid(
+    rows: list[dict[str, Any]], x: str, y: str, metric: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x values, y values, grid[y, x]) of ``metric`` averaged over the points at each (x, y)
+    (a stability flag: the stable fraction; NaN where no point has a value)."""
+    xs = np.unique([r[x] for r in rows])
+    ys = np.unique([r[y] for r in rows])
+    total = np.zeros((ys.size, xs.size))
+    count = np.zeros((ys.size, xs.size))
+    for r in rows:
+        v = r.get(metric)
+        if v is None or not np.isfinite(float(v)):
+            continue
+        i, j = np.searchsorted(ys, r[y]), np.searchsorted(xs, r[x])
+        total[i, j] += float(v)
+        count[i, j] += 1
+    with np.errstate(invalid="ignore"):
+        return xs, ys, total / count
+
+
 def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
     """summary.json: counts, stability fractions, percentiles of every numeric metric."""
     ok = [r for r in result.rows if not r.get("error")]
@@ -332,7 +364,11 @@ def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
         return sum(map(bool, vals)) / len(vals) if vals else None
 
     stats = {}
-    numeric = [c for c in result.columns if c in METRICS or c.startswith("v3sigma_")]
+    numeric = [
+        c
+        for c in result.columns
+        if c in METRICS or c in REDESIGN_METRICS or c.startswith("v3sigma_")
+    ]
     for name in numeric:
         vals = np.array(
             [r[name] for r in ok if isinstance(r.get(name), (int, float))], dtype=float
@@ -358,6 +394,7 @@ def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
         "open_loop_stable_fraction": fraction("open_loop_stable"),
         "closed_loop_stable_fraction": fraction("closed_loop_stable"),
         "spillover_stable_fraction": fraction("spillover_stable"),
+        "redesign_closed_loop_stable_fraction": fraction("redesign_closed_loop_stable"),
         "failed": [{"index": r["index"], "error": r["error"]} for r in failed[:20]],
         "metrics": stats,
     }

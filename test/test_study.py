@@ -1,0 +1,309 @@
+"""Design studies (``tail-buffet study``, issue 16): the spec's validation and points, one
+point's derived model, and the Dask runner: the same figures from a 2-worker LocalCluster, one
+worker and a serial loop; a failing point reported in its row; an interrupted study resumed with
+only its missing points."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import coarse_aero_config
+from tail_buffet_ros.config.study import (
+    load_study_spec,
+    packaged_studies_dir,
+    parse_study_spec,
+    study_points,
+)
+from tail_buffet_ros.exceptions import ConfigError
+
+
+@pytest.fixture(scope="module")
+def study_config(default_raw):
+    """The default tail on coarse grids, 3 modes (6 computed for the spillover plant), a
+    two-lag Roger fit, a 2 x 2 buffet grid and the suboptimal output feedback: a point in
+    about 2 s."""
+    cfg = coarse_aero_config(
+        default_raw,
+        rfa={"method": "roger", "n_lag": 2, "max_lag": 2, "tolerance": 1.0, "study_max_lag": 2},
+    )
+    b, c = cfg.buffet, cfg.control
+    return dataclasses.replace(
+        cfg,
+        modal=dataclasses.replace(cfg.modal, n_modes=3, n_modes_computed=6),
+        buffet=dataclasses.replace(
+            b,
+            n_frequencies=64,
+            filter_order=2,
+            points=dataclasses.replace(b.points, n_chord=2, n_span=2),
+        ),
+        control=dataclasses.replace(
+            c, controller="suboptimal", rho_grid=dataclasses.replace(c.rho_grid, n=8)
+        ),
+    )
+
+
+def _spec(**study) -> dict:
+    return {"study": study}
+
+
+# --- the spec -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "study, match",
+    [
+        ({"axes": {"airspeeed": {"values": [40.0]}}}, r"unknown key study\.axes\.airspeeed"),
+        (
+            {"axes": {"airspeed": {"values": [40.0, -5.0]}}},
+            r"study\.axes\.airspeed\.values\[1\] = -5\.0 is invalid; allowed: 0 < value",
+        ),
+        ({"axes": {"mach": {"values": [0.0, 1.0]}}}, r"study\.axes\.mach\.values\[1\]"),
+        (
+            {"axes": {"stiffness_scale": {"normal": [1.0, 0.3]}}, "samples": 10},
+            r"study\.axes\.stiffness_scale\.normal .*mean \+- 5 std",
+        ),
+        (
+            {"axes": {"cp_rms": {"uniform": [0.05, 0.2]}}},
+            r"study: axes cp_rms are random: give samples >= 1",
+        ),
+        (
+            {"axes": {"cp_rms": {"values": [0.1], "uniform": [0.05, 0.2]}}},
+            r"study\.axes\.cp_rms: give exactly one of values, uniform or normal",
+        ),
+        ({"controller": "adaptive"}, r"study\.controller = 'adaptive' .*'fixed', 'redesign'"),
+        (
+            {
+                "axes": {"airspeed": {"values": [40.0]}, "cp_rms": {"uniform": [0.05, 0.2]}},
+                "samples": 3,
+                "plots": {"heatmap_axes": ["airspeed", "cp_rms"]},
+            },
+            r"heatmap_axes: cp_rms is not a grid axis",
+        ),
+        ({"plots": {"histograms": ["reduction"]}}, r"study\.plots\.histograms\[0\]"),
+        ({"samples": 4}, r"samples = 4 but no axis is random"),
+    ],
+)
+def test_a_bad_spec_names_its_key(study, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_study_spec(_spec(**study))
+
+
+def test_a_bad_spec_file_names_the_file_and_the_key(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_spec(axes={"air_density": {"values": [0.0]}})))
+    with pytest.raises(ConfigError, match=r"study\.axes\.air_density\.values\[0\].*bad\.yaml"):
+        load_study_spec(path)
+    path.write_text(yaml.safe_dump(_spec(base="missing_tail.yaml")))
+    with pytest.raises(ConfigError, match=r"study\.base = .*missing_tail\.yaml"):
+        load_study_spec(path)
+
+
+def test_the_cli_reports_a_bad_spec_as_one_error(tmp_path, capsys):
+    from tail_buffet_ros.cli.main import EXIT_ERROR, main
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(_spec(seed=-1)))
+    assert main(["study", "--spec", str(path), "--out", str(tmp_path / "out"), "-q"]) == EXIT_ERROR
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("tail-buffet: error: config: study.seed = -1 is invalid")
+
+
+def test_the_shipped_specs():
+    envelope = load_study_spec(packaged_studies_dir() / "envelope.yaml")
+    points = study_points(envelope)
+    assert len(points) == 25 and envelope.controller == "fixed"
+    assert {"airspeed": 50.0, "cp_rms": 0.1} in points  # through the base point
+    mc = load_study_spec(packaged_studies_dir() / "monte_carlo.yaml")
+    draws = study_points(mc)
+    assert len(draws) == 200
+    assert set(draws[0]) == {"stiffness_scale", "damping_scale", "peak_frequency_parameter"}
+    scales = np.array([p["stiffness_scale"] for p in draws])
+    assert abs(scales.mean() - 1.0) < 0.02 and 0.03 < scales.std() < 0.07
+
+
+def test_points_grid_times_samples_reproducible_by_seed():
+    raw = _spec(
+        axes={"airspeed": {"values": [40.0, 50.0]}, "damping_scale": {"uniform": [0.5, 1.5]}},
+        samples=3,
+        seed=7,
+    )
+    points = study_points(parse_study_spec(raw))
+    assert [p["airspeed"] for p in points] == [40.0] * 3 + [50.0] * 3
+    # the same draws at each grid point, inside the range, and the seed decides them
+    assert [p["damping_scale"] for p in points[:3]] == [p["damping_scale"] for p in points[3:]]
+    assert all(0.5 <= p["damping_scale"] <= 1.5 for p in points)
+    assert points == study_points(parse_study_spec(raw))
+    raw["study"]["seed"] = 8
+    assert study_points(parse_study_spec(raw))[0] != points[0]
+
+
+# --- one point ------------------------------------------------------------------------------
+
+
+def test_point_scales_the_modal_stiffness_and_damping(study_config):
+    """K = diag(omega^2) times s_K (Eq. 15) and C = a M + b K times s_C (Eq. 8), the mode shapes
+    and the piezo coupling (Eq. 17) kept."""
+    from tail_buffet_ros.structure.modal import Structure
+    from tail_buffet_ros.study.point import point_config, scaled_fe
+
+    base = Structure.from_config(study_config)
+    s_K, s_C = 1.21, 0.8
+    cfg = point_config(study_config, {"damping_scale": s_C, "airspeed": 42.0, "cp_rms": 0.2})
+    assert cfg.aero.airspeed == 42.0 and cfg.buffet.synthetic.cp_rms == 0.2
+    assert cfg.damping.ratios == tuple(s_C * r for r in study_config.damping.ratios)
+    m0 = base.modal_model()
+    m = Structure(cfg, scaled_fe(base.fe, s_K)).modal_model()
+    np.testing.assert_allclose(m.K, s_K * m0.K, rtol=1e-13)
+    np.testing.assert_allclose(m.omega, math.sqrt(s_K) * m0.omega, rtol=1e-13)
+    # Rayleigh coefficients fitted at fixed frequencies: a and b both scale with the ratios.
+    a0, b0 = m0.rayleigh
+    np.testing.assert_allclose(m.C, s_C * (a0 * m0.M + b0 * m.K), rtol=1e-12)
+    np.testing.assert_array_equal(m.B_piezo, m0.B_piezo)
+    np.testing.assert_array_equal(m.C_monitor, m0.C_monitor)
+
+
+# --- the runner ------------------------------------------------------------------------------
+
+#: Columns that differ from run to run by their nature.
+TIMING = {"seconds"}
+
+
+def _assert_same_rows(a: list[dict], b: list[dict], rtol: float = 1e-12) -> None:
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        assert set(ra) - TIMING == set(rb) - TIMING
+        for key in set(ra) - TIMING:
+            x, y = ra[key], rb[key]
+            if isinstance(x, float) and isinstance(y, float):
+                assert x == pytest.approx(y, rel=rtol, abs=0), key
+            else:
+                assert x == y, key
+
+
+def _csv_rows(path) -> list[dict]:
+    """results.csv read back with the types of the rows (exact floats, None for empty)."""
+
+    def value(text: str):
+        if text == "":
+            return None
+        if text in ("True", "False"):
+            return text == "True"
+        try:
+            return int(text) if text.isdigit() else float(text)
+        except ValueError:
+            return text
+
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    return [
+        {k: (v if k in ("error", "warnings") else value(v)) for k, v in r.items()} for r in rows
+    ]
+
+
+def _without_empty(rows: list[dict]) -> list[dict]:
+    """Rows as the CSV holds them: no columns for values a row does not have."""
+    return [{k: v for k, v in r.items() if v is not None and v != ""} for r in rows]
+
+
+@pytest.mark.slow
+def test_the_same_figures_from_two_workers_one_worker_and_a_serial_loop(study_config, tmp_path):
+    """To 1e-12: a serial loop of ``evaluate_point`` (one BLAS thread, as the workers have),
+    ``run_study`` on one worker and ``tail-buffet study`` on a 2-worker LocalCluster."""
+    from threadpoolctl import threadpool_limits
+
+    from tail_buffet_ros.cli.main import main
+    from tail_buffet_ros.study.point import evaluate_point
+    from tail_buffet_ros.study.run import prepare_inputs, run_study, study_client
+
+    raw = _spec(
+        axes={"airspeed": {"values": [44.0, 56.0]}, "stiffness_scale": {"normal": [1.0, 0.05]}},
+        samples=2,
+        seed=3,
+        plots={"heatmap_axes": None},
+    )
+    study = parse_study_spec(raw)
+    points = study_points(study)
+    with threadpool_limits(1):
+        inputs = prepare_inputs(study, study_config)
+        serial = [
+            {"index": i, **evaluate_point(inputs.base, inputs.fe, p, inputs.fixed)}
+            for i, p in enumerate(points)
+        ]
+    assert all(r["error"] == "" for r in serial)
+    assert len({r["reduction_pct"] for r in serial}) == 4  # the points differ
+    with study_client("local", 1) as client:
+        one = run_study(study, study_config, tmp_path / "one", client=client, resume=False)
+    assert one.n_computed == 4
+    _assert_same_rows(serial, one.rows)
+
+    tail = tmp_path / "tail.yaml"
+    tail.write_text(yaml.safe_dump(json.loads(json.dumps(dataclasses.asdict(study_config)))))
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "two"
+    argv = ["study", "--config", str(tail), "--spec", str(spec), "--out", str(out)]
+    assert main([*argv, "--workers", "2", "--restart", "-q"]) == 0
+    two = _csv_rows(out / "results.csv")
+    _assert_same_rows(_without_empty(serial), _without_empty(two))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_points"] == 4 and summary["n_computed"] == 4 and summary["n_failed"] == 0
+    assert (out / "histograms.png").is_file()
+
+
+def test_a_failing_point_is_reported_and_the_study_goes_on(study_config, tmp_path):
+    from tail_buffet_ros.study.run import run_study
+
+    # damping ratios 0.02 x 60 = 1.2: beyond critical damping, the first point fails
+    study = parse_study_spec(_spec(axes={"damping_scale": {"values": [60.0, 1.0]}}))
+    result = run_study(study, study_config, tmp_path)
+    failed, ok = result.rows
+    assert "critical damping" in failed["error"] and failed.get("reduction_pct") is None
+    assert ok["error"] == "" and ok["reduction_pct"] > 10 and ok["closed_loop_stable"] is True
+    rows = _csv_rows(tmp_path / "results.csv")
+    assert [r["index"] for r in rows] == [0, 1]
+    assert "critical damping" in rows[0]["error"] and rows[1]["reduction_pct"] > 10
+
+
+def test_an_interrupted_study_resumes_with_the_missing_points_only(
+    study_config, tmp_path, monkeypatch
+):
+    import tail_buffet_ros.study.run as run
+
+    study = parse_study_spec(_spec(axes={"airspeed": {"values": [47.0, 48.0, 49.0]}}))
+    real = run.evaluate_point
+    calls = []
+
+    def interrupted(base, fe, point, *args):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(point)
+        return real(base, fe, point, *args)
+
+    monkeypatch.setattr(run, "evaluate_point", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run.run_study(study, study_config, tmp_path)
+    written = _csv_rows(tmp_path / "results.csv")  # the finished rows stay
+    assert [r["airspeed"] for r in written] == [47.0, 48.0]
+
+    def counted(base, fe, point, *args):
+        calls.append(point)
+        return real(base, fe, point, *args)
+
+    calls.clear()
+    monkeypatch.setattr(run, "evaluate_point", counted)
+    resumed = run.run_study(study, study_config, tmp_path)
+    assert calls == [{"airspeed": 49.0}]
+    assert (resumed.n_cached, resumed.n_computed) == (2, 1)
+    assert [r["airspeed"] for r in _csv_rows(tmp_path / "results.csv")] == [47.0, 48.0, 49.0]
+    _assert_same_rows(resumed.rows[:2], written, rtol=0)
+    # a restart recomputes them all
+    calls.clear()
+    run.run_study(study, study_config, tmp_path, resume=False)
+    assert len(calls) == 3

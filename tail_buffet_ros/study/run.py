@@ -63,12 +63,14 @@ class StudyInputs:
 
 @dataclass
 class StudyResult:
-    """Rows in point order, how many were loaded from the cache and how many computed."""
+    """Rows in point order, how many were loaded from the cache and how many computed, the time
+    the shared inputs took and the time of the points (s)."""
 
     rows: list[dict[str, Any]]
     columns: list[str]
     n_cached: int
     n_computed: int
+    prepare_seconds: float
     seconds: float
 
 
@@ -180,6 +182,7 @@ def run_study(
     out_dir.mkdir(parents=True, exist_ok=True)
     points = study_points(study)
     inputs = prepare_inputs(study, config)
+    t_prepared = time.perf_counter()
     keys = [point_key(inputs, study, p) for p in points]
     columns = result_columns(inputs.base, study)
     rows: dict[int, dict[str, Any]] = {}
@@ -225,7 +228,8 @@ def run_study(
         columns=columns,
         n_cached=n_cached,
         n_computed=len(missing),
-        seconds=time.perf_counter() - t0,
+        prepare_seconds=t_prepared - t0,
+        seconds=time.perf_counter() - t_prepared,
     )
 
 
@@ -282,7 +286,9 @@ def _progress_bar(client, futures):
             sys.stderr.write("\n")
 
     thread = threading.Thread(
-        target=StderrBar, args=(futures,), kwargs={"scheduler": client.scheduler.address}
+        target=StderrBar,
+        args=(futures,),
+        kwargs={"scheduler": client.scheduler.address, "interval": "500ms"},
     )
     thread.daemon = True
     thread.start()
@@ -370,9 +376,10 @@ def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
         if c in METRICS or c in REDESIGN_METRICS or c.startswith("v3sigma_")
     ]
     for name in numeric:
-        vals = np.array(
-            [r[name] for r in ok if isinstance(r.get(name), (int, float))], dtype=float
-        )
+        values = [r.get(name) for r in ok]
+        if any(isinstance(v, bool) for v in values):  # a flag: its fraction above
+            continue
+        vals = np.array([v for v in values if isinstance(v, (int, float))], dtype=float)
         vals = vals[np.isfinite(vals)]
         if vals.size:
             stats[name] = {
@@ -389,7 +396,9 @@ def summarize(study: StudySpec, result: StudyResult) -> dict[str, Any]:
         "n_failed": len(failed),
         "n_cached": result.n_cached,
         "n_computed": result.n_computed,
+        "prepare_seconds": result.prepare_seconds,
         "seconds": result.seconds,
+        "n_with_warnings": sum(1 for r in ok if r.get("warnings")),
         "points_per_second": per_s,
         "open_loop_stable_fraction": fraction("open_loop_stable"),
         "closed_loop_stable_fraction": fraction("closed_loop_stable"),

@@ -32,15 +32,19 @@ def collected() -> Iterator[list[str]]:
     Other warnings are passed on to the usual display after the block.
     """
     messages: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ResultWarning)
-        try:
-            yield messages
-        finally:
-            for w in caught:
-                if issubclass(w.category, ResultWarning):
-                    text = str(w.message)
-                    if text not in messages:
-                        messages.append(text)
-                else:
-                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    others: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ResultWarning)
+            try:
+                yield messages
+            finally:
+                for w in caught:
+                    if not issubclass(w.category, ResultWarning):
+                        others.append(w)
+                    elif str(w.message) not in messages:
+                        messages.append(str(w.message))
+    finally:
+        # Shown after the recording ends: inside it, showing one appends it to ``caught`` again.
+        for w in others:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)

@@ -307,3 +307,28 @@ def test_an_interrupted_study_resumes_with_the_missing_points_only(
     calls.clear()
     run.run_study(study, study_config, tmp_path, resume=False)
     assert len(calls) == 3
+
+
+def test_saturation_fraction_is_the_gaussian_exceedance():
+    from tail_buffet_ros.study.point import saturation_fraction
+
+    # 3 sigma at the limit: 0.27 % of a Gaussian command beyond it; the most-loaded patch counts
+    assert saturation_fraction(np.array([100.0, 200.0]), 600.0) == pytest.approx(2.6998e-3, 1e-4)
+    assert saturation_fraction(np.array([0.0]), 600.0) == 0.0
+    assert saturation_fraction(np.array([np.inf]), 600.0) == 1.0
+
+
+def test_heatmap_grid_averages_the_other_axes():
+    from tail_buffet_ros.study.run import heatmap_grid
+
+    rows = [
+        {"airspeed": 40.0, "cp_rms": 0.1, "reduction_pct": 60.0, "closed_loop_stable": True},
+        {"airspeed": 40.0, "cp_rms": 0.1, "reduction_pct": 50.0, "closed_loop_stable": False},
+        {"airspeed": 50.0, "cp_rms": 0.1, "reduction_pct": None, "closed_loop_stable": True},
+        {"airspeed": 40.0, "cp_rms": 0.2, "reduction_pct": 40.0, "closed_loop_stable": True},
+    ]
+    xs, ys, grid = heatmap_grid(rows, "airspeed", "cp_rms", "reduction_pct")
+    assert list(xs) == [40.0, 50.0] and list(ys) == [0.1, 0.2]
+    np.testing.assert_array_equal(grid, [[55.0, np.nan], [40.0, np.nan]])
+    _, _, stable = heatmap_grid(rows, "airspeed", "cp_rms", "closed_loop_stable")
+    np.testing.assert_array_equal(stable, [[0.5, 1.0], [1.0, np.nan]])

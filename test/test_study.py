@@ -332,3 +332,32 @@ def test_heatmap_grid_averages_the_other_axes():
     np.testing.assert_array_equal(grid, [[55.0, np.nan], [40.0, np.nan]])
     _, _, stable = heatmap_grid(rows, "airspeed", "cp_rms", "closed_loop_stable")
     np.testing.assert_array_equal(stable, [[0.5, 1.0], [1.0, np.nan]])
+
+
+def test_redesign_tunes_at_each_point_and_compare_puts_it_beside_the_fixed_design(
+    study_config, tmp_path
+):
+    """``redesign``: the point's row is the design tuned on the point's own plant; ``fixed`` with
+    ``compare_redesign`` gives the same redesigned figures beside the base design's."""
+    from tail_buffet_ros.study.run import run_study
+
+    axes = {"airspeed": {"values": [58.0]}, "stiffness_scale": {"values": [0.9]}}
+    redesign = run_study(
+        parse_study_spec(_spec(axes=axes, controller="redesign", spillover=False)),
+        study_config,
+        tmp_path / "redesign",
+    ).rows[0]
+    both = run_study(
+        parse_study_spec(_spec(axes=axes, compare_redesign=True, spillover=False)),
+        study_config,
+        tmp_path / "fixed",
+    ).rows[0]
+    assert redesign["error"] == "" and both["error"] == ""
+    assert redesign["rho"] != both["rho"]  # tuned again, not the base point's weight
+    assert both["redesign_reduction_pct"] == pytest.approx(redesign["reduction_pct"], rel=1e-12)
+    assert both["redesign_max_3sigma_voltage"] == pytest.approx(
+        redesign["max_3sigma_voltage"], rel=1e-12
+    )
+    # tuned within the voltage limit at the point (the best static output feedback may stay
+    # below it: its reduction peaks before the limit)
+    assert redesign["max_3sigma_voltage"] <= study_config.control.voltage_limit * (1 + 1e-3)

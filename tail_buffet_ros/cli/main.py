@@ -37,6 +37,7 @@ from . import (
     placement_cmd,
     recover_cmd,
     sil_cmd,
+    study_cmd,
 )
 
 #: The variables by which a user sets the BLAS threads; with none set a run uses one.
@@ -82,6 +83,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "actuator layout study: patch grids within an added-mass budget, screened and verified",
         layout_cmd.run_layout,
         layout_cmd.add_arguments,
+    ),
+    "study": (
+        "design study on Dask: flight envelope, robustness and Monte Carlo over a spec's axes",
+        study_cmd.run_study_command,
+        study_cmd.add_arguments,
     ),
     "sil": (
         "ROS 2 software-in-the-loop run: plant, controller and recorder nodes, then analysis",

@@ -184,10 +184,16 @@ def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> d
     }
 
 
-def spillover_check(config: TailConfig, tuned: Tuned, factor: int = 2) -> dict[str, object]:
+def spillover_check(
+    config: TailConfig,
+    tuned: Tuned,
+    factor: int = 2,
+    structure: Structure | None = None,
+) -> dict[str, object]:
     """The design on a plant with ``factor`` times as many structural modes (same aerodynamic and
     buffet models, fitted for those modes): stability and performance there, on the sampled loop
-    (:func:`design_evaluation`), the continuous loop's eigenvalues beside.
+    (:func:`design_evaluation`), the continuous loop's eigenvalues beside; ``structure``: the
+    FE model the design's plant was built on, if not the config's own (a study's scaled one).
 
     Full-state LQR has no meaning on a larger state vector and is not evaluated.
     """
@@ -200,7 +206,7 @@ def spillover_check(config: TailConfig, tuned: Tuned, factor: int = 2) -> dict[s
             "evaluated": False,
             "reason": f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}",
         }
-    big = control_problem(config, n_modes=n_big)
+    big = control_problem(config, n_modes=n_big, structure=structure)
     evaluate = design_evaluation(config)
     st = evaluate(big.plant, tuned.controller)
     rms_open = evaluate(big.plant, design(big.plant, "off", 1.0)).rms_A

@@ -129,6 +129,7 @@ def _figures(
         control_problem,
         design_evaluation,
         loop_margins,
+        spillover_check,
         tuned_controller,
     )
     from ..io import cache
@@ -161,7 +162,7 @@ def _figures(
         tuned = Tuned(fixed.controller, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
     st = tuned.stats
     margins = loop_margins(cfg, problem, tuned)
-    spill = _spillover(cfg, structure, tuned) if spillover else None
+    spill = spillover_check(cfg, tuned, structure=structure) if spillover else {}
     out = {
         "open_loop_stable": bool(np.all(open_eig.real < 0)),
         "max_real_open_loop": float(np.max(open_eig.real)),
@@ -171,7 +172,7 @@ def _figures(
         "divergence_margin": _margin(V_div, V),
         "closed_loop_stable": bool(margins["closed_loop_stable"] and st.stable),
         "max_real_eigenvalue": margins["max_real_eigenvalue"],
-        "spillover_stable": spill,
+        "spillover_stable": spill["stable"] if spill.get("evaluated") else None,
         "rms_open": rms_open,
         "rms_closed": st.rms_A if st.stable else None,
         "reduction_pct": 100 * reduction(rms_open, st.rms_A) if st.stable else None,
@@ -191,17 +192,3 @@ def _figures(
     for name, v in zip((p.name for p in cfg.patches), np.atleast_1d(st.rms_V)):
         out[f"v3sigma_{name}"] = float(three_sigma(v)) if st.stable else None
     return out
-
-
-def _spillover(cfg: TailConfig, structure, tuned: Tuned, factor: int = 2) -> bool | None:
-    """Stability of the design on the plant with ``factor`` times the modes, on the sampled loop
-    (``tail_design.spillover_check``'s test, on the point's own structure: that function builds
-    the FE model of the config, which does not hold the stiffness scale); None where it has no
-    meaning (full state) or the modes were not computed."""
-    from ..control_design.tail_design import control_problem, design_evaluation
-
-    n_big = factor * cfg.modal.n_modes
-    if tuned.controller.full_state or n_big > len(structure.fe.freq_hz):
-        return None
-    big = control_problem(cfg, n_modes=n_big, structure=structure)
-    return bool(design_evaluation(cfg)(big.plant, tuned.controller).stable)

@@ -167,12 +167,13 @@ def _sustained_rate(out: Path) -> LoopRate:
         measured = {k: float(s[k]) for k in HEALTHY}
         tries.append((rate, measured))
         if all(measured[k] <= limit for k, limit in HEALTHY.items()):
-            # One step lower still below the default rate, or at it without a margin of two:
-            # this machine's load drifts over a suite (500 Hz healthy here at the start of one
-            # run lost 29 % of its commands 15 minutes later; 1 kHz at 0.5 % stale ticks and
-            # 0.27 % deadline misses lost 3.7 % of a later run's commands).
+            # One step lower still below the default rate, or at it without a margin of
+            # four: this machine's load drifts over a suite (500 Hz healthy here at the start
+            # of one run lost 29 % of its commands 15 minutes later; 1 kHz at 0.5 % stale
+            # ticks and 0.27 % deadline misses lost 3.7 % of a later run's commands, and at
+            # 0.43 % and 0.23 %, inside a margin of two, 3.2 %).
             lower = [r for r in RATES_HZ if r < rate]
-            margin = all(measured[k] <= limit / 2 for k, limit in HEALTHY.items())
+            margin = all(measured[k] <= limit / 4 for k, limit in HEALTHY.items())
             if (rate < RATES_HZ[0] or not margin) and lower:
                 tries.append((lower[0], {"headroom": 1.0}))
                 rate, config = lower[0], rate_config(out, lower[0])

@@ -64,7 +64,10 @@ DESIGN_SECTIONS = (
     "buffet",
     "control",
 )
-DESIGN_SCHEMA = "design-5"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop
+DESIGN_SCHEMA = "design-6"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
+# 6: the root-finding tuner
+#: Grid weights past the voltage limit in a tuned design's trade-off curve (``design --out``).
+TRADEOFF_BEYOND = 3
 
 
 def design_sampling(config: TailConfig) -> Sampling:
@@ -111,6 +114,7 @@ def tuned_controller(
             hsv_tolerance=c.lqg_hsv_tolerance,
             evaluate=evaluate,
             sampling=design_sampling(config),
+            beyond=TRADEOFF_BEYOND,
         )
         if c.voltage_budgets == "per_patch":
             tuned = spend_budgets(

@@ -161,6 +161,7 @@ def tune(
     hsv_tolerance: float = 0.0,
     evaluate: Evaluate = continuous,
     sampling: Sampling | None = None,
+    beyond: int = 0,
 ) -> Tuned:
     """The feasible design of ``rho_grid``'s range with the largest reduction, each design
     judged by ``evaluate`` against ``rms_open`` (the same loop's open-loop rms at A);
@@ -171,7 +172,8 @@ def tune(
     the voltage boundary between the last feasible weight and that one is then found by
     regula falsi (Illinois) on log(3 sigma V / limit) against log rho, bisection where the
     heavier end is unstable, to ``tolerance`` below the limit (:data:`BOUNDARY_TOLERANCE`).
-    ``Tuned.curve`` holds every design made, lightest first.
+    ``Tuned.curve`` holds every design made, lightest first; ``beyond``: that many more grid
+    weights past the first design over the limit, for the curve only (what more voltage buys).
     """
     kind = controller_kind(name)
     kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
@@ -199,6 +201,7 @@ def tune(
         f = excess(t)
         if f is None or f > 0:
             over = t, float(rhos[i]), f
+            _beyond(attempt, rhos[i + 1 : i + 1 + beyond], t, kind.warm_start)
             break
         best = t
         if kind.warm_start:
@@ -212,6 +215,16 @@ def tune(
     if over is not None and kind.weighted:
         best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
     return Tuned(*best, _by_weight(curve), True, rms_open=rms_open)
+
+
+def _beyond(attempt, rhos, over, warm_start) -> None:
+    """Designs at ``rhos`` past the limit for the trade-off curve, until one is unstable."""
+    start = over[0].K if over is not None and warm_start else None
+    for rho in rhos:
+        t = attempt(float(rho), start)
+        if t is None or not t[1].stable:
+            return
+        start = t[0].K if warm_start else None
 
 
 def _refined(attempt, excess, best, over, tolerance, warm_start) -> tuple:

@@ -141,9 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
 def one_blas_thread():
     """One BLAS thread unless the user chose (:data:`BLAS_THREAD_VARIABLES`), for this run and
     the processes it starts. The dense algebra here is small (a few hundred states at most, the
-    DLM split over processes already), where a second thread gains nothing on a quiet machine
-    (FE solve 4.5-5.5 s either way) and, on a busy one, its spin-waiting costs a factor of 3-8
-    (a cached ``simulate`` 3.0-3.1 s with one thread, 19.5-23.6 s with two, at load 4 here)."""
+    DLM split over processes already), where a second thread gained nothing in the largest
+    solve (the FE model: 4.5-5.5 s either way, four alternating runs at load 4.3) and its
+    spin-waiting on a busy machine costs a factor of 3-8 (a cached ``simulate`` 3.0-3.1 s with
+    one thread, 19.5-23.6 s with two, at load 4 here)."""
     if any(v in os.environ for v in BLAS_THREAD_VARIABLES):
         yield
         return

@@ -22,11 +22,16 @@ import re
 import secrets
 import shutil
 import subprocess
+import time
 from dataclasses import dataclass
 
 PREFIX = "tbr"
 NAME_RE = re.compile(rf"^{PREFIX}[0-9a-f]{{6}}[ab]$")
 IP_TIMEOUT_S = 10.0
+# A veth end set up is operationally UP only some milliseconds later; a DDS participant created
+# before that leaves the interface out of its locators and never discovers across the link (seen
+# once node start-up got faster), so create() waits for UP, at most this long.
+LINK_UP_TIMEOUT_S = 5.0
 
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -112,6 +117,7 @@ class NetnsPair:
                 dev = pair.veth[side]
                 _ip("-n", pair.ns[side], "addr", "add", f"{pair.addr[side]}/30", "dev", dev)
                 _ip("-n", pair.ns[side], "link", "set", dev, "up")
+            pair.wait_up()
         except Exception:
             pair.delete()
             raise
@@ -133,6 +139,14 @@ class NetnsPair:
         """Set the veth end of ``side`` down or up (down on one end cuts both directions)."""
         assert state in ("up", "down")
         _ip("-n", self.ns[side], "link", "set", self.veth[side], state)
+
+    def wait_up(self, timeout_s: float = LINK_UP_TIMEOUT_S) -> None:
+        """Until both veth ends are operationally UP (bounded; RuntimeError naming the states)."""
+        deadline = time.monotonic() + timeout_s
+        while (states := {s: self.link_state(s) for s in "ab"}) != {"a": "UP", "b": "UP"}:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"veth not up after {timeout_s:g} s: {states}")
+            time.sleep(0.01)
 
     def link_state(self, side: str) -> str:
         """The operational state of the veth end of ``side`` (UP, DOWN, LOWERLAYERDOWN...)."""

@@ -324,11 +324,15 @@ def test_link_cut_between_namespaces(tmp_path, models, loop_rate):
         time.sleep(FAULT_S)
         up_ns = time.time_ns()
         pair.link("up", "b")
+        pair.wait_up()
         nodes.finish()
     finally:
         nodes.cleanup()
         pair.delete()
         assert not pair.exists() and not set(pair.ns.values()) & set(list_namespaces())
+    # the plant found the controller across the link before it started (else every check below
+    # fails for a reason they do not name)
+    assert "starting without" not in nodes.log("plant_node"), nodes.log("plant_node")
     run = _read_run(out, down_ns, up_ns, models.control.voltage_limit, loop_rate.rate_hz)
     # (i) the link carries the loop: no command at the plant's side during the cut, the plant
     # counted the misses, and held then zeroed its voltages.

@@ -19,7 +19,6 @@ import numpy as np
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from ..parallel import process_count, split_map
-from ..structure.fe_model import fe_cache_key
 from ..structure.modal import Structure
 from .dlm import aic_cache_key, pressure_influence, steady_influence
 from .panels import PanelGrid, planform_grid
@@ -166,12 +165,13 @@ def steady_matrix(grid: PanelGrid, mach: float) -> np.ndarray:
 
 
 def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None) -> GAFTable:
-    """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed);
-    ``structure`` is the one built from ``config``.
+    """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed) of
+    ``structure``.
 
-    Cached per number of modes, keyed by the config's aerodynamic sections and the keys of the
-    FE model and influence matrices it is made of (their schemas and library versions): a
-    cached stage skips the mode-shape evaluation at the panels and Eq. (20).
+    Cached per number of modes, keyed by the config's aerodynamic sections, the influence
+    matrices' key and the mesh and mode shapes themselves (so a structure not built from the
+    config, a study's scaled or a layout's uncached one, keys its own modes): a cached stage
+    skips the mode-shape evaluation at the panels and Eq. (20).
     """
     n = n_modes or len(structure.fe.freq_hz)
     grid = fin_grid(config)
@@ -187,7 +187,9 @@ def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = No
         )[0].real
         return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
 
-    inputs = f"{fe_cache_key(config)}|{influence_key(config, grid, k, b_ref)}"
+    fe = structure.fe
+    modes = cache.digest(fe.mesh_p, fe.mesh_t, fe.uz_modes[:, :n])
+    inputs = f"{modes}|{influence_key(config, grid, k, b_ref)}"
     key = aero_cache_key(config, f"{GAF_SCHEMA}|{n}|{inputs}")
     return cache.cached("gaf", key, build, GAFTable.to_arrays, GAFTable.from_arrays)
 

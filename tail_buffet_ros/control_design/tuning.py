@@ -218,8 +218,11 @@ def tune(
 
 
 def _beyond(attempt, rhos, over, warm_start) -> None:
-    """Designs at ``rhos`` past the limit for the trade-off curve, until one is unstable."""
-    start = over[0].K if over is not None and warm_start else None
+    """Designs at ``rhos`` past the limit for the trade-off curve, from the first design over
+    it (none if that one failed or is unstable) until one is unstable."""
+    if over is None or not over[1].stable:
+        return
+    start = over[0].K if warm_start else None
     for rho in rhos:
         t = attempt(float(rho), start)
         if t is None or not t[1].stable:

@@ -12,6 +12,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,6 +52,19 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0
         proc.kill()
         proc.wait()
         raise
+
+
+def wait_for_log(
+    log: Path, text: str, proc: subprocess.Popen | None = None, timeout_s: float = 60.0
+) -> None:
+    """Until ``text`` is in the node's ``log`` (bounded; fails if ``proc`` ends first)."""
+    deadline = time.monotonic() + timeout_s
+    while text not in (log.read_text() if log.exists() else ""):
+        assert proc is None or proc.poll() is None, (
+            f"ended ({proc.returncode}):\n{log.read_text()}"
+        )
+        assert time.monotonic() < deadline, f"no {text!r} in {timeout_s:g} s:\n{log.read_text()}"
+        time.sleep(0.02)
 
 
 def run_script(script: Path, env: dict, *args: str, timeout: float = 60.0) -> dict:

@@ -18,7 +18,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
-from ros_helpers import probe, ros_env, start_node, stop
+from ros_helpers import probe, ros_env, start_node, stop, wait_for_log
 
 from tail_buffet_ros.analysis.replay import read_recording
 from tail_buffet_ros.config.tail import load_config
@@ -197,9 +197,12 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path,
         assert trips > int(before["controller_node"]["values"]["watchdog_trips"])
         assert int(c["values"]["zero_commands"]) > 0
         plant = start_node("plant_node", plant_params, env, tmp_path / "p2.log")
-        # The resync is a WARN for health_window_s (2 s), then the level is OK again.
+        # The resync (at the new plant's first sample) is a WARN for health_window_s (2 s), then
+        # the level is OK again: listened to from the first sample on, for longer than that (a
+        # new plant process takes 1-3 s to start, so a fixed wait after its start is not enough).
+        wait_for_log(tmp_path / "p2.log", "started: sample 0", plant)
         resumed = probe(
-            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "4.5"
+            env, "/tail/sensors", "--wait-for", "plant_node", "controller_node", "--listen", "3.5"
         )
         assert resumed["controller_node"]["values"]["watchdog"] == "ok"
         assert resumed["controller_node"]["level"] == 0, resumed["controller_node"]["message"]

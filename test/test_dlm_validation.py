@@ -118,10 +118,13 @@ def test_rectangular_ar2_lift_slope_matches_lifting_surface_theory():
     assert 2 * fine - coarse == pytest.approx(2.47, rel=0.015)
 
 
-def full_span_grid(geo: Geometry, n_chord: int, n_span: int) -> PanelGrid:
+def full_span_grid(
+    geo: Geometry, n_chord: int, n_span: int, dihedral_deg: float = 0.0
+) -> PanelGrid:
     """Panels over the whole span -s..s of the planform and its mirror image, from the planform
-    formulas themselves (x_le = |y| tan(sweep), linear taper in |y|), numbered chordwise first
-    from the left tip; corners left to right as in :class:`PanelGrid`, normals +z."""
+    formulas themselves (x_le = |y| tan(sweep), linear taper in |y|, z = |y| tan(dihedral)),
+    numbered chordwise first from the left tip; corners left to right as in :class:`PanelGrid`,
+    normals up."""
     s, tan = geo.span, np.tan(np.radians(geo.sweep_le_deg))
     y = np.linspace(-s, s, 2 * n_span + 1)
     xi = np.linspace(0.0, 1.0, n_chord + 1)
@@ -129,7 +132,7 @@ def full_span_grid(geo: Geometry, n_chord: int, n_span: int) -> PanelGrid:
     def point(i: int, j: int) -> list[float]:
         a = abs(y[j])
         chord = geo.root_chord + (geo.tip_chord - geo.root_chord) * a / s
-        return [a * tan + xi[i] * chord, y[j], 0.0]
+        return [a * tan + xi[i] * chord, y[j], a * np.tan(np.radians(dihedral_deg))]
 
     corners = np.array(
         [
@@ -141,15 +144,25 @@ def full_span_grid(geo: Geometry, n_chord: int, n_span: int) -> PanelGrid:
     return PanelGrid(corners=corners, n_real=len(corners), n_chord=n_chord, n_span=2 * n_span)
 
 
-def test_mirrored_grid_equals_a_full_span_wing():
+def with_dihedral(grid: PanelGrid, dihedral_deg: float) -> PanelGrid:
+    """The mirrored grid bent up about the root: z = |y| tan(dihedral) on fin and image."""
+    corners = grid.corners.copy()
+    corners[..., 2] = np.abs(corners[..., 1]) * np.tan(np.radians(dihedral_deg))
+    return PanelGrid(corners, grid.n_real, grid.n_chord, grid.n_span)
+
+
+@pytest.mark.parametrize("mach, dihedral_deg", [(0.0, 0.0), (0.45, 0.0), (0.45, 10.0)])
+def test_mirrored_grid_equals_a_full_span_wing(mach, dihedral_deg):
     """The reflection plane (image panels) against the whole swept, tapered wing -s..s built as
     one grid of its own: the same pressures on the fin for a symmetric normalwash, unsteady and
     steady. Catches an image grid that is not the mirror image of the fin (normals flipped,
-    left and right edges swapped, chordwise order reversed) or a wrong Q[R, R] + Q[R, L] sum."""
+    left and right edges swapped, chordwise order reversed), a wrong Q[R, R] + Q[R, L] sum, and
+    the planar grid's half-size solution (dlm._halves: fin and image senders, the fin's
+    receivers) used on a wing with dihedral, where it is wrong."""
     geo = Geometry(root_chord=0.5, tip_chord=0.3, span=0.5, sweep_le_deg=30.0, thickness=0.003)
     nc, ns = 4, 5
-    mirrored = planform_grid(geo, nc, ns, True)
-    full = full_span_grid(geo, nc, ns)
+    mirrored = with_dihedral(planform_grid(geo, nc, ns, True), dihedral_deg)
+    full = full_span_grid(geo, nc, ns, dihedral_deg)
     # Fin panel (strip j, box i) is full-span strip ns + j; its mirror image is strip ns - 1 - j.
     j, i = np.divmod(np.arange(nc * ns), nc)
     right, left = (ns + j) * nc + i, (ns - 1 - j) * nc + i
@@ -157,15 +170,15 @@ def test_mirrored_grid_equals_a_full_span_wing():
     w_full = np.zeros(full.n, dtype=complex)
     w_full[right], w_full[left] = w, w
     k = np.array([0.3])
-    Q_full = pressure_influence(full, 0.0, k, 0.2)[0]
-    Q_sym = pressure_influence(mirrored, 0.0, k, 0.2)[0]
+    Q_full = pressure_influence(full, mach, k, 0.2)[0]
+    Q_sym = pressure_influence(mirrored, mach, k, 0.2)[0]
     dcp = Q_full @ w_full
     # The reference itself: a symmetric normalwash on the full wing gives symmetric pressures.
     np.testing.assert_allclose(dcp[left], dcp[right], rtol=0, atol=1e-9 * np.abs(dcp).max())
     np.testing.assert_allclose(Q_sym @ w, dcp[right], rtol=0, atol=1e-9 * np.abs(dcp).max())
-    steady = steady_influence(full, 0.0) @ w_full.real
+    steady = steady_influence(full, mach) @ w_full.real
     np.testing.assert_allclose(
-        steady_influence(mirrored, 0.0) @ w.real,
+        steady_influence(mirrored, mach) @ w.real,
         steady[right],
         rtol=0,
         atol=1e-9 * np.abs(steady).max(),

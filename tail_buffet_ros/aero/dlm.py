@@ -7,7 +7,8 @@ For a panel grid, Mach number and reduced frequencies this returns Q_jj(k) such 
 where delta_cp acts along the panel normal at its quarter-chord point. panelaero's ``k`` is
 omega / U (1/m): callers pass the reduced frequency k = omega b_R / U and b_R, and the conversion
 is done here. With a mirrored grid the symmetric solution is returned for the fin's panels:
-Q_sym = Q[R, R] + Q[R, L] (image normalwash equal to the fin's). Steady contributions come from
+Q_sym = Q[R, R] + Q[R, L] (image normalwash equal to the fin's), on a planar grid solved as the
+fin's own half-size problem (:func:`_halves`). Steady contributions come from
 panelaero's VLM, the oscillatory increment from its DLM kernel (Rodden et al. 1971/72, parabolic).
 Matrices are cached by a hash of the grid, Mach number, frequencies and the panelaero version.
 
@@ -51,6 +52,31 @@ def _symmetric(Q: np.ndarray, n_real: int, mirrored: bool) -> np.ndarray:
     return Q[:n_real, :n_real] + Q[:n_real, n_real:] if mirrored else Q
 
 
+def _halves(aerogrid: dict, n_real: int) -> tuple[dict, dict] | None:
+    """For a planar mirrored grid, the fin's own grid and the "cross" grid whose receiving
+    points are the fin's and whose sending boxes are the image's; None otherwise.
+
+    Why: with the image the influence matrix is A = [[P, C], [C, P]] (P fin on fin, C image on
+    fin), and the fin's symmetric solution is -(P + C)^-1 = Q[R, R] + Q[R, L] of Q = -A^-1. The
+    DLM then evaluates 2 n_real^2 kernel entries instead of 4 n_real^2 and inverts a matrix of
+    half the size. panelaero's calc_Ajj reads receivers (offset_j) and senders (offset_P1/P3/l)
+    separately, but takes every dihedral angle from the senders; on a planar grid (one z) all
+    of them are zero, so the cross grid is exact there, and only there.
+    """
+    if (
+        aerogrid["n"] != 2 * n_real
+        or np.ptp(aerogrid["offset_P1"][:, 2])
+        or np.ptp(aerogrid["offset_P3"][:, 2])
+    ):
+        return None
+    fin, image = slice(0, n_real), slice(n_real, None)
+    senders = ("offset_l", "offset_P1", "offset_P3", "N", "l")
+    own = {key: aerogrid[key][fin] for key in ("offset_j", *senders)}
+    cross = {key: aerogrid[key][image] for key in senders}
+    cross["offset_j"] = aerogrid["offset_j"][fin]
+    return {**own, "n": n_real}, {**cross, "n": n_real}
+
+
 def _steady_influence(aerogrid: dict, mach: float) -> np.ndarray:
     A_vlm, _ = VLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach)
     return A_vlm
@@ -66,17 +92,22 @@ def _oscillatory_chunk(
 ) -> np.ndarray:
     """Q_jj for a few frequencies (runs in a worker process, one BLAS thread per worker)."""
     A_vlm = _steady_influence(aerogrid, mach)
+    halves = _halves(aerogrid, n_real) if mirrored else None
+    if halves is not None:  # the fin's symmetric problem directly (see _halves)
+        A_vlm, grids = _symmetric(A_vlm, n_real, True), halves
+    else:
+        grids = (aerogrid,)
     out = []
     # The kernel's singularities are expected (panelaero's own comment); BLAS threads of parallel
     # workers would only compete for the same cores.
     with np.errstate(all="ignore"), threadpool_limits(blas_threads):
         for kk in omega_over_u:
-            A = A_vlm + (
-                DLM.calc_Ajj(aerogrid=copy.deepcopy(aerogrid), Ma=mach, k=float(kk))
-                if kk > 0
-                else 0.0
-            )
-            out.append(_symmetric(-np.linalg.inv(A), n_real, mirrored))
+            A = A_vlm.astype(complex)
+            if kk > 0:
+                for g in grids:
+                    A += DLM.calc_Ajj(aerogrid=copy.deepcopy(g), Ma=mach, k=float(kk))
+            Q = -np.linalg.inv(A)
+            out.append(Q if halves is not None else _symmetric(Q, n_real, mirrored))
     return np.array(out, dtype=complex)
 
 

@@ -224,3 +224,30 @@ def test_a_fit_is_not_reused_for_another_table_of_the_same_config(tmp_path, monk
     fresh = cached_fit(cfg, other, "roger", 2, True)  # now loaded: the same as built
     assert not np.allclose(first.A1, second.A1)
     np.testing.assert_array_equal(second.A1, fresh.A1)
+
+
+def test_pod_is_cached_and_rebuilt_for_another_spectrum_or_fraction(folder, monkeypatch):
+    """The POD modes come from the cache for the same spectrum and energy fraction, equal to a
+    fresh decomposition; another spectrum or fraction is decomposed again."""
+    from tail_buffet_ros.buffet import pod as pod_module
+    from tail_buffet_ros.buffet.spectra import CrossSpectrum
+
+    rng = np.random.default_rng(1)
+    omega = np.linspace(1.0, 100.0, 40)
+    X = rng.normal(size=(40, 5, 5)) + 1j * rng.normal(size=(40, 5, 5))
+    S = np.einsum("kij,klj->kil", X, X.conj())  # Hermitian positive
+    spectrum = CrossSpectrum(omega=omega, S=S, points=np.zeros((5, 3)))
+    calls = _counted(monkeypatch, pod_module, "pod")
+    first = pod_module.cached_pod(spectrum, 0.9)
+    again = pod_module.cached_pod(spectrum, 0.9)
+    assert len(calls) == 1
+    fresh = pod_module.pod(spectrum, 0.9)
+    for got in (first, again):
+        np.testing.assert_array_equal(got.vectors, fresh.vectors)
+        np.testing.assert_array_equal(got.eigenvalues, fresh.eigenvalues)
+    other = CrossSpectrum(omega=omega, S=2.0 * S, points=spectrum.points)
+    np.testing.assert_allclose(
+        pod_module.cached_pod(other, 0.9).eigenvalues, 2 * fresh.eigenvalues
+    )
+    assert pod_module.cached_pod(spectrum, 0.99).n_modes >= first.n_modes
+    assert len(calls) == 1 + 1 + 2  # the fresh one above, then two rebuilds

@@ -19,7 +19,7 @@ from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from .psd_file import read_cross_spectrum
 from .filters import BuffetFilter, fit_filters, psd_error
-from .pod import PODModes, pod
+from .pod import PODModes, cached_pod
 from .spectra import CrossSpectrum, synthetic_cross_spectrum
 
 log = logging.getLogger(__name__)
@@ -99,7 +99,7 @@ def build_buffet_model(config: TailConfig) -> BuffetModel:
     """Target spectrum, POD and (cached) filters of ``config``."""
     b = config.buffet
     spectrum = target_spectrum(config)
-    modes = pod(spectrum, b.energy_fraction)
+    modes = cached_pod(spectrum, b.energy_fraction)
     key = buffet_cache_key(config)
     filters = cache.cached(
         "buffet",

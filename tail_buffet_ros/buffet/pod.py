@@ -11,11 +11,15 @@ fraction needs.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..io import cache
 from .spectra import CrossSpectrum
+
+POD_SCHEMA = "pod-1"
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,15 @@ class PODModes:
     def n_modes(self) -> int:
         """N-bar, the number of retained modes."""
         return self.eigenvalues.shape[1]
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The modes as named arrays (the cache's entry)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> "PODModes":
+        """Inverse of :meth:`to_arrays`."""
+        return cls(**{f.name: a[f.name] for f in dataclasses.fields(cls)})
 
 
 def tracked_eigenpairs(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,4 +94,17 @@ def pod(spectrum: CrossSpectrum, energy_fraction: float) -> PODModes:
         eigenvalues=lam[:, keep],
         vectors=vec[:, :, keep],
         energy_share=share[:n_keep],
+    )
+
+
+def cached_pod(spectrum: CrossSpectrum, energy_fraction: float) -> PODModes:
+    """:func:`pod`, cached under a digest of the spectrum and the fraction (every later stage
+    rebuilds the buffet model, and the tracking is most of a cached stage's buffet time)."""
+    key = cache.digest(POD_SCHEMA, spectrum.omega, spectrum.S, energy_fraction)
+    return cache.cached(
+        "pod",
+        key,
+        lambda: pod(spectrum, energy_fraction),
+        PODModes.to_arrays,
+        PODModes.from_arrays,
     )

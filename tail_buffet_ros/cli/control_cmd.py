@@ -144,11 +144,17 @@ def design_summary(cfg: TailConfig, problem: ControlProblem, tuned: Tuned) -> di
 
 def run_design(args: argparse.Namespace) -> dict[str, Any]:
     """Tune the controller, report it, export it."""
-    from ..control_design.tail_design import control_problem, spillover_check, tuned_controller
+    from ..control_design.tail_design import (
+        control_problem,
+        spillover_check,
+        spillover_fit_ahead,
+        tuned_controller,
+    )
 
     cfg = _with_controller(args.tail, args.controller)
     problem = control_problem(cfg)
-    tuned = tuned_controller(cfg, problem)
+    with spillover_fit_ahead(cfg):  # on the second core: a cold design takes that much less
+        tuned = tuned_controller(cfg, problem)
     summary = design_summary(cfg, problem, tuned)
     # The sampled loop adds its command delay and, through the hold, half a sample more.
     delay_s = (cfg.simulation.delay_samples + 0.5) / cfg.simulation.rate_hz
@@ -201,14 +207,16 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
         control_problem,
         loop_margins,
         spillover_check,
+        spillover_fit_ahead,
         tuned_controller,
     )
     from ..simulation.open_closed import compare_loops
 
     problem = control_problem(cfg)
-    tuned = tuned_controller(cfg, problem)
-    off = tuned_controller(cfg, problem, "off")
-    c = compare_loops(cfg, problem, off, tuned, duration, seed)
+    with spillover_fit_ahead(cfg):
+        tuned = tuned_controller(cfg, problem)
+        off = tuned_controller(cfg, problem, "off")
+        c = compare_loops(cfg, problem, off, tuned, duration, seed)
     closed = c.runs["closed"]
     summary: dict[str, Any] = {
         "controller": tuned.controller.name,

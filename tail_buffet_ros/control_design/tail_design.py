@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 
@@ -12,6 +14,7 @@ from ..buffet.model import BuffetModel, build_buffet_model
 from .. import __version__
 from ..io import cache
 from ..metrics import reduction
+from ..parallel import in_background
 from ..config.tail import TailConfig, section_hash
 from ..quality import warn
 from ..simulation.integrate import SampledEvaluation
@@ -188,6 +191,36 @@ def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> d
     }
 
 
+def spillover_modes(config: TailConfig, full_state: bool, factor: int = 2) -> tuple[int, str]:
+    """The spillover plant's number of modes, and why it is not evaluated ("": it is)."""
+    n_big = factor * config.modal.n_modes
+    if full_state:
+        return n_big, "full-state controller"
+    if n_big > config.modal.n_modes_computed:
+        return n_big, f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}"
+    return n_big, ""
+
+
+def _aero_model_cached(config: TailConfig, n_modes: int) -> None:
+    build_aero_model(config, n_modes=n_modes)  # leaves the fit in the cache
+
+
+@contextlib.contextmanager
+def spillover_fit_ahead(
+    config: TailConfig, controller: str | None = None, factor: int = 2
+) -> Iterator[None]:
+    """While the block runs (the tuning), the spillover plant's aerodynamic fit (the largest
+    part of :func:`spillover_check` when not cached) in a second process
+    (:func:`~..parallel.in_background`), so that the check after the block loads it."""
+    name = controller or config.control.controller
+    n_big, skipped = spillover_modes(config, controller_kind(name).full_state, factor)
+    if skipped:
+        yield
+        return
+    with in_background(_aero_model_cached, config, n_big):
+        yield
+
+
 def spillover_check(
     config: TailConfig,
     tuned: Tuned,
@@ -201,15 +234,9 @@ def spillover_check(
 
     Full-state LQR has no meaning on a larger state vector and is not evaluated.
     """
-    n_big = factor * config.modal.n_modes
-    if tuned.controller.full_state:
-        return {"n_modes": n_big, "evaluated": False, "reason": "full-state controller"}
-    if n_big > config.modal.n_modes_computed:
-        return {
-            "n_modes": n_big,
-            "evaluated": False,
-            "reason": f"modal.n_modes_computed = {config.modal.n_modes_computed} < {n_big}",
-        }
+    n_big, skipped = spillover_modes(config, tuned.controller.full_state, factor)
+    if skipped:
+        return {"n_modes": n_big, "evaluated": False, "reason": skipped}
     big = control_problem(config, n_modes=n_big, structure=structure)
     evaluate = design_evaluation(config)
     st = evaluate(big.plant, tuned.controller)

@@ -1,0 +1,73 @@
+"""The processes of one model's build (parallel.py): a cached build run in a second process
+while the caller goes on, and the cases where it must not run there."""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+
+import numpy as np
+import pytest
+
+from tail_buffet_ros import parallel
+from tail_buffet_ros.io import cache
+
+
+def _entry_of_pid(key: str) -> None:
+    """A cached build that records which process built it."""
+    cache.cached("test-bg", key, lambda: np.array([os.getpid()]), lambda a: {"pid": a}, None)
+
+
+def _failing(key: str) -> None:
+    raise RuntimeError(f"no {key}")
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAIL_BUFFET_CACHE", str(tmp_path))
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)  # the second core it needs
+    return tmp_path
+
+
+def _builder_pid(key: str) -> int | None:
+    entry = cache.load("test-bg", key)
+    return None if entry is None else int(entry["pid"][0])
+
+
+def test_the_build_runs_in_another_process_and_is_done_after_the_block(folder):
+    with parallel.in_background(_entry_of_pid, "a"):
+        pass
+    pid = _builder_pid("a")
+    assert pid is not None and pid != os.getpid()
+
+
+def test_nothing_runs_in_the_background_in_a_threaded_process_or_without_cache(
+    folder, monkeypatch
+):
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        with parallel.in_background(_entry_of_pid, "threaded"):
+            pass
+    finally:
+        stop.set()
+        thread.join()
+    assert _builder_pid("threaded") is None
+    with cache.disabled(), parallel.in_background(_entry_of_pid, "off"):
+        pass
+    assert _builder_pid("off") is None
+
+
+def test_a_failure_in_the_background_is_logged_not_raised(folder, caplog):
+    with caplog.at_level(logging.INFO, logger="tail_buffet_ros.parallel"):
+        with parallel.in_background(_failing, "x"):
+            pass
+    assert "no x" in caplog.text
+
+
+def test_an_error_in_the_block_is_raised(folder):
+    with pytest.raises(ValueError, match="in the block"):
+        with parallel.in_background(_entry_of_pid, "b"):
+            raise ValueError("in the block")

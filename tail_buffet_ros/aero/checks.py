@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..config.tail import TailConfig
+from ..parallel import in_background
 from ..quality import warn
 from ..structure.modal import Structure
 from .aeroelastic import PKResult, StabilitySweep, cached_pk_solution
@@ -126,15 +127,33 @@ def flutter_agreement(
     return out
 
 
+def all_modes_pk(config: TailConfig, structure: Structure, speeds: np.ndarray) -> PKResult | None:
+    """p-k with every computed mode (``modal.n_modes_computed``; cached), None if those are
+    the retained ones."""
+    n_all = config.modal.n_modes_computed
+    if n_all <= config.modal.n_modes:
+        return None
+    table = gaf_table(config, structure, n_all)
+    return cached_pk_solution(structure.modal_model(n_all), table, config.aero.air_density, speeds)
+
+
+def _all_modes_pk_cached(config: TailConfig, speeds: np.ndarray) -> None:
+    all_modes_pk(config, Structure.from_config(config), speeds)
+
+
+def modal_truncation_ahead(config: TailConfig, speeds: np.ndarray):
+    """A context in which :func:`all_modes_pk` is computed in a second process
+    (:func:`~..parallel.in_background`) while the retained modes' checks run."""
+    return in_background(_all_modes_pk_cached, config, speeds)
+
+
 def modal_truncation(config: TailConfig, structure: Structure, pk: PKResult) -> dict[str, Any]:
     """p-k flutter with every computed mode (``modal.n_modes_computed``) against the retained
     modes' ``pk``: a truncation that leaves out a mode taking part in flutter moves it."""
-    n_all = config.modal.n_modes_computed
-    if n_all <= config.modal.n_modes:
+    full = all_modes_pk(config, structure, pk.speeds)
+    if full is None:
         return {}
-    a = config.aero
-    table = gaf_table(config, structure, n_all)
-    full = cached_pk_solution(structure.modal_model(n_all), table, a.air_density, pk.speeds)
+    n_all = config.modal.n_modes_computed
     out: dict[str, Any] = {"all_modes": n_all, "all_modes_pk_flutter_speed": full.flutter_speed}
     retained = f"the {config.modal.n_modes} retained modes"
     if full.flutter_speed is not None and pk.flutter_speed is not None:

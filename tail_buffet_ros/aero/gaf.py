@@ -164,6 +164,18 @@ def steady_matrix(grid: PanelGrid, mach: float) -> np.ndarray:
     )
 
 
+def table_grid(config: TailConfig, structure: Structure) -> tuple[PanelGrid, np.ndarray, float]:
+    """The panel grid, reduced frequencies and b_R of ``config``'s GAF tables."""
+    k = reduced_frequencies(config, structure.fe.freq_hz[: config.modal.n_modes])
+    return fin_grid(config), k, reference_length(config)
+
+
+def table_influence_matrices(config: TailConfig, structure: Structure) -> np.ndarray:
+    """Q_jj(k) of ``config``'s GAF tables (:func:`influence_matrices`, cached): what every
+    table of the config, of any number of modes, is computed from."""
+    return influence_matrices(config, *table_grid(config, structure))
+
+
 def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None) -> GAFTable:
     """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed) of
     ``structure``.
@@ -174,9 +186,7 @@ def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = No
     skips the mode-shape evaluation at the panels and Eq. (20).
     """
     n = n_modes or len(structure.fe.freq_hz)
-    grid = fin_grid(config)
-    k = reduced_frequencies(config, structure.fe.freq_hz[: config.modal.n_modes])
-    b_ref = reference_length(config)
+    grid, k, b_ref = table_grid(config, structure)
 
     def build() -> GAFTable:
         Qjj = influence_matrices(config, grid, k, b_ref)

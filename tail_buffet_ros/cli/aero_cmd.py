@@ -90,18 +90,26 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
 
     from ..aero import checks
     from ..aero.aeroelastic import cached_pk_solution, cached_stability_sweep, divergence_speed
-    from ..aero.gaf import fin_grid, lift_curve_slope
+    from ..aero.gaf import fin_grid, lift_curve_slope, table_influence_matrices
     from ..aero.model import build_aero_model, cached_fit
+    from ..io.resources import check_aero_memory
+    from ..structure.modal import Structure
 
     cfg: TailConfig = args.tail
-    model = build_aero_model(cfg)
     a = cfg.aero
-    roger = cached_fit(cfg, model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
     speeds = np.linspace(a.sweep.v_min, a.sweep.v_max, a.sweep.n)
-    sweep = cached_stability_sweep(
-        model.modal, model.rfa, a.air_density, model.table.b_ref, speeds
-    )
-    pk = cached_pk_solution(model.modal, model.table, a.air_density, speeds)
+    # The DLM first (on every core), then the check with all modes on the second core while
+    # the retained modes' table, fit and checks are built on this one.
+    check_aero_memory(cfg)  # a grid too big for this machine refused before anything
+    structure = Structure.from_config(cfg)
+    table_influence_matrices(cfg, structure)
+    with checks.modal_truncation_ahead(cfg, speeds):
+        model = build_aero_model(cfg, structure=structure)
+        roger = cached_fit(cfg, model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
+        sweep = cached_stability_sweep(
+            model.modal, model.rfa, a.air_density, model.table.b_ref, speeds
+        )
+        pk = cached_pk_solution(model.modal, model.table, a.air_density, speeds)
     static_div = divergence_speed(model.modal, model.table.Q0, a.air_density)
     agreement = checks.flutter_agreement(cfg, model.table, sweep, pk, static_div)
     agreement.update(checks.modal_truncation(cfg, model.structure, pk))

@@ -22,8 +22,9 @@ log = logging.getLogger(__name__)
 
 def process_count(n_items: int, workers: int | None = None) -> int:
     """Processes for ``n_items``: ``workers`` (default: the machine's cores), at most one per
-    item, and 1 in a threaded process (forking one, a node or an executor, is unsafe)."""
-    if threading.active_count() > 1:
+    item; 1 in a threaded process (forking one, a node or an executor, is unsafe) and in a
+    child process (a pool's worker, or a child of this module: the cores are in use already)."""
+    if threading.active_count() > 1 or multiprocessing.parent_process() is not None:
         return 1
     return max(1, min(workers or os.cpu_count() or 1, n_items))
 
@@ -41,6 +42,71 @@ def split_map(
         return np.concatenate(list(pool.map(fn, chunks)))
 
 
+class Pending:
+    """The result of a call started in a forked child (:func:`forked`)."""
+
+    def __init__(self, fn: Callable[[], object]) -> None:
+        self._fn, self._proc, self._recv = fn, None, None
+        if process_count(2) < 2:
+            return  # called inline by result()
+        ctx = multiprocessing.get_context("fork")
+        self._recv, send = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_send_result, args=(fn, send), daemon=True)
+        self._proc.start()
+        send.close()
+
+    @property
+    def in_child(self) -> bool:
+        """True when the call runs in a child process (else result() calls it here)."""
+        return self._proc is not None
+
+    def result(self) -> object:
+        """The call's value (waiting for the child), or its exception raised here."""
+        if self._proc is None:
+            return self._fn()
+        try:
+            ok, value = self._recv.recv()
+        except EOFError:
+            raise RuntimeError(f"the child process of {self._fn!r} ended without a result")
+        finally:
+            self.close()
+        if not ok:
+            raise value
+        return value
+
+    def close(self) -> None:
+        """End the child (if still running) and release it."""
+        if self._proc is not None:
+            if self._proc.is_alive():
+                self._proc.terminate()
+            self._proc.join()
+            self._recv.close()
+
+
+def _send_result(fn: Callable[[], object], send) -> None:
+    try:
+        out = (True, fn())
+    except BaseException as err:  # noqa: BLE001 (raised again in the parent)
+        out = (False, err)
+    try:
+        send.send(out)
+    except Exception as err:  # an unpicklable result or exception
+        send.send((False, RuntimeError(f"{fn!r}: {out[1]!r} not returned ({err})")))
+
+
+@contextlib.contextmanager
+def forked(fn: Callable[[], object]) -> Iterator[Pending]:
+    """``fn()`` started in a forked child process while the block runs; the block gets its
+    :class:`Pending` result. ``fn`` may close over anything (only its result is pickled). On one
+    core or in a threaded process (forking one is unsafe: :func:`process_count`) ``fn`` runs
+    in this process at ``result()``. A child still running when the block ends is ended."""
+    pending = Pending(fn)
+    try:
+        yield pending
+    finally:
+        pending.close()
+
+
 @contextlib.contextmanager
 def in_background(build: Callable[..., object], *args: object) -> Iterator[None]:
     """``build(*args)`` in a second (forked) process while the block runs, waited for at the
@@ -55,18 +121,9 @@ def in_background(build: Callable[..., object], *args: object) -> Iterator[None]
     if process_count(2) < 2 or cache.cache_dir() is None:
         yield
         return
-    pool = concurrent.futures.ProcessPoolExecutor(
-        1, mp_context=multiprocessing.get_context("fork")
-    )
-    future = pool.submit(build, *args)
-    try:
+    with forked(lambda: build(*args)) as pending:
         yield
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)  # the child ends with its build
-        raise
-    try:
-        future.result()
-    except Exception as err:  # noqa: BLE001 (the caller's own build reports it)
-        log.info("background %s failed (%s); built in the foreground", build.__name__, err)
-    finally:
-        pool.shutdown()
+        try:
+            pending.result()
+        except Exception as err:  # noqa: BLE001 (the caller's own build reports it)
+            log.info("background %s failed (%s); built in the foreground", build.__name__, err)

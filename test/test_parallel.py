@@ -71,3 +71,32 @@ def test_an_error_in_the_block_is_raised(folder):
     with pytest.raises(ValueError, match="in the block"):
         with parallel.in_background(_entry_of_pid, "b"):
             raise ValueError("in the block")
+
+
+def test_a_forked_call_returns_its_value_from_a_child_that_shares_this_memory(folder):
+    lock = threading.Lock()  # unpicklable: only a forked child, not a pool's worker, has it
+    with parallel.forked(lambda: (os.getpid(), lock.locked(), parallel.process_count(2))) as p:
+        assert p.in_child
+        pid, locked, nested = p.result()
+    assert pid != os.getpid() and locked is False
+    assert nested == 1  # the child spreads nothing further: the cores are taken
+
+
+def test_a_forked_call_raises_its_error_here(folder):
+    def fails():
+        raise KeyError("in the child")
+
+    with parallel.forked(fails) as p, pytest.raises(KeyError, match="in the child"):
+        p.result()
+
+
+def test_a_forked_call_runs_here_in_a_threaded_process(folder):
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        with parallel.forked(os.getpid) as p:
+            assert not p.in_child and p.result() == os.getpid()
+    finally:
+        stop.set()
+        thread.join()

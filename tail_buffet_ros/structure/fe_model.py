@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, fields
 from importlib.metadata import version
 from typing import TYPE_CHECKING, Callable
@@ -22,6 +23,7 @@ from .. import __version__
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from ..io.resources import check_fe_memory
+from ..parallel import forked
 from .mesh import patch_corners, polygon_area
 
 if TYPE_CHECKING:
@@ -183,16 +185,19 @@ def solve_fe_model(config: TailConfig, n_open: int | None = None) -> FEModel:
         time.perf_counter() - t0,
     )
     solve = factorize(system.K)
-    omega, vecs = lowest_modes(system.K, system.M, config.modal.n_modes_computed, solve)
-    log.info(
-        "structure: %d short-circuit modes at %.2f-%.1f Hz (%.1f s)",
-        len(omega),
-        omega[0] / 2 / np.pi,
-        omega[-1] / 2 / np.pi,
-        time.perf_counter() - t0,
-    )
     n_open = config.modal.n_modes if n_open is None else n_open
-    freq_open = _open_circuit(system, n_open, solve) if n_open else np.zeros(0)
+    # The open-circuit modes on the second core (a forked child shares the factorisation).
+    ahead = forked(lambda: _open_circuit(system, n_open, solve)) if n_open else nullcontext()
+    with ahead as open_circuit:
+        omega, vecs = lowest_modes(system.K, system.M, config.modal.n_modes_computed, solve)
+        log.info(
+            "structure: %d short-circuit modes at %.2f-%.1f Hz (%.1f s)",
+            len(omega),
+            omega[0] / 2 / np.pi,
+            omega[-1] / 2 / np.pi,
+            time.perf_counter() - t0,
+        )
+        freq_open = open_circuit.result() if n_open else np.zeros(0)
     static = -solve(system.B_V) if system.B_V.shape[1] else np.zeros((system.K.shape[0], 0))
     log.info(
         "structure: open-circuit modes and static response done (%.1f s)", time.perf_counter() - t0

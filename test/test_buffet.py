@@ -230,3 +230,22 @@ def test_sampled_loads_reproduce_target_psds_and_coherence(model):
     k = np.argmin(np.abs(f_t - f_peak))
     target_coh = np.abs(s.S[k, 0, 5]) ** 2 / (s.S[k, 0, 0].real * s.S[k, 5, 5].real)
     assert coh[at] == pytest.approx(target_coh, abs=0.1)
+
+
+@pytest.mark.parametrize("degree", [1, 4, 5])
+def test_spectral_factor_jacobian_equals_central_differences(degree):
+    """The analytic d log|a(s)|^2 / d theta of the filter fit (its Jacobian) against central
+    differences of the polynomial itself; a wrong power of s or a dropped factor of 2 fails."""
+    from tail_buffet_ros.buffet.filters import _log_sections_jacobian, _sections
+
+    theta = np.random.default_rng(degree).normal(size=degree)
+    s = 1j * np.geomspace(0.01, 3.0, 50)
+
+    def log_mag2(t):
+        return np.log(np.abs(np.polyval(_sections(t, degree), s)) ** 2)
+
+    h = 1e-6
+    fd = np.column_stack(
+        [(log_mag2(theta + h * e) - log_mag2(theta - h * e)) / (2 * h) for e in np.eye(degree)]
+    )
+    np.testing.assert_allclose(_log_sections_jacobian(theta, degree, s), fd, rtol=1e-6, atol=1e-8)

@@ -26,10 +26,12 @@ import scipy.linalg
 
 from .pod import PODModes
 
-#: Function evaluations per parameter of the spectral-factor fit: it converges in a few tens;
-#: beyond
-#: that it only creeps along the boundary where two real poles merge, for no visible gain.
+#: Residual evaluations per parameter of the spectral-factor fit: it converges in a few tens;
+#: beyond that it only creeps along the boundary where two real poles merge, for no gain.
 MAX_NFEV = 25
+# |theta| bound of a factor's coefficients exp(theta) (s in units of the band's top): a trial
+# step of the fit beyond it would overflow the polynomials (and is never a solution).
+THETA_MAX = 30.0
 
 
 @dataclass(frozen=True)
@@ -106,13 +108,27 @@ def _sections(theta: np.ndarray, degree: int) -> np.ndarray:
     Second-order factors s^2 + c1 s + c0 (and one s + c for odd degree): all roots in the left
     half plane for any real theta.
     """
-    c = np.exp(theta)
+    c = np.exp(np.clip(theta, -THETA_MAX, THETA_MAX))
     poly = np.ones(1)
     for k in range(degree // 2):
         poly = np.convolve(poly, [1.0, c[2 * k], c[2 * k + 1]])
     if degree % 2:
         poly = np.convolve(poly, [1.0, c[-1]])
     return poly
+
+
+def _log_sections_jacobian(theta: np.ndarray, degree: int, s: np.ndarray) -> np.ndarray:
+    """d log|poly(s)|^2 / d theta of :func:`_sections` (len(s), len(theta)): the factor of
+    c = exp(theta_k) contributes 2 Re(c s^j / factor(s)), j its power of s."""
+    c = np.exp(np.clip(theta, -THETA_MAX, THETA_MAX))
+    J = np.empty((len(s), len(theta)))
+    for k in range(degree // 2):
+        factor = s * s + c[2 * k] * s + c[2 * k + 1]
+        J[:, 2 * k] = 2 * np.real(c[2 * k] * s / factor)
+        J[:, 2 * k + 1] = 2 * np.real(c[2 * k + 1] / factor)
+    if degree % 2:
+        J[:, -1] = 2 * np.real(c[-1] / (s + c[-1]))
+    return J * (np.abs(theta) < THETA_MAX)[None, :]  # flat where clipped
 
 
 def _ladder_theta(degree: int, freqs: np.ndarray) -> np.ndarray:
@@ -152,13 +168,29 @@ def fit_spectral_factor(
         mag2 = np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2
         return weight * (np.log(np.maximum(mag2, 1e-300)) - log_p)
 
+    def jacobian(p):  # analytic: finite differences took 7 residuals per step
+        J = np.empty((len(s), len(p)))
+        J[:, :n] = -_log_sections_jacobian(p[:n], n, s)
+        J[:, n : 2 * n - 1] = _log_sections_jacobian(p[n : 2 * n - 1], n - 1, s)
+        J[:, -1] = 2.0
+        num, den = model(p)
+        floored = np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2 < 1e-300
+        J[floored] = 0.0
+        return weight[:, None] * J
+
     p0 = np.concatenate([den0, num0, [0.0]])
     num, den = model(p0)
     p0[-1] = 0.5 * np.median(log_p - np.log(np.abs(np.polyval(num, s) / np.polyval(den, s)) ** 2))
     from scipy.optimize import least_squares  # here: cached filters never need it
 
     sol = least_squares(
-        residual, p0, method="lm", xtol=1e-8, ftol=1e-8, max_nfev=MAX_NFEV * len(p0)
+        residual,
+        p0,
+        jac=jacobian,
+        method="lm",
+        xtol=1e-8,
+        ftol=1e-8,
+        max_nfev=MAX_NFEV * len(p0),
     )
     return model(sol.x)
 

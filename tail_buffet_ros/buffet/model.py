@@ -24,7 +24,7 @@ from .spectra import CrossSpectrum, synthetic_cross_spectrum
 
 log = logging.getLogger(__name__)
 
-FILTER_SCHEMA = "buffet-filter-1"
+FILTER_SCHEMA = "buffet-filter-2"  # 2: the analytic Jacobian (another local optimum)
 
 
 @dataclass(frozen=True)

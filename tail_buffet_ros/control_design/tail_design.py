@@ -9,8 +9,9 @@ from typing import Iterator
 
 import numpy as np
 
-from ..aero.model import AeroModel, build_aero_model
-from ..buffet.model import BuffetModel, build_buffet_model
+from ..aero.gaf import GAF_SCHEMA
+from ..aero.model import RFA_SCHEMA, AeroModel, build_aero_model
+from ..buffet.model import FILTER_SCHEMA, BuffetModel, build_buffet_model
 from .. import __version__
 from ..io import cache
 from ..metrics import reduction
@@ -18,6 +19,7 @@ from ..parallel import in_background
 from ..config.tail import TailConfig, section_hash
 from ..quality import warn
 from ..simulation.integrate import SampledEvaluation
+from ..structure.fe_model import FE_SCHEMA
 from ..structure.modal import Structure
 from .performance import close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
@@ -69,6 +71,9 @@ DESIGN_SECTIONS = (
 )
 DESIGN_SCHEMA = "design-6"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
 # 6: the root-finding tuner
+#: The schemas of the models a design is tuned on: a change of how one is computed (a new fit)
+#: changes the design too, though no config section does.
+UPSTREAM_SCHEMAS = "|".join((FE_SCHEMA, GAF_SCHEMA, RFA_SCHEMA, FILTER_SCHEMA))
 #: Grid weights past the voltage limit in a tuned design's trade-off curve (``design --out``).
 TRADEOFF_BEYOND = 3
 
@@ -101,8 +106,8 @@ def tuned_controller(
     key = section_hash(
         config,
         DESIGN_SECTIONS,
-        f"{DESIGN_SCHEMA}|{name}|{problem.plant.n_modes}|{s.rate_hz!r}|{s.delay_samples}|"
-        f"{__version__}",
+        f"{DESIGN_SCHEMA}|{UPSTREAM_SCHEMAS}|{name}|{problem.plant.n_modes}|{s.rate_hz!r}|"
+        f"{s.delay_samples}|{__version__}",
     )
 
     def build() -> Tuned:

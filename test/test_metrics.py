@@ -4,6 +4,7 @@ the model's (exact PSD) against the measured one (Welch of a simulated record)."
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 import pytest
 
 from tail_buffet_ros.analysis.replay import NPERSEG, welch_segments
@@ -77,3 +78,37 @@ def test_model_and_measured_peak_reductions_agree(problem):
     )
     assert 50.0 < model < 99.0  # a controller that does something, not everything
     assert lo < measured < hi, (model, measured, lo, hi)
+
+
+def _solved_psd(Phi, L, C, freq_hz, dt):
+    """dt |C (z I - Phi)^-1 L|^2 by a solve per frequency (the reference)."""
+    out = []
+    for f in freq_hz:
+        h = C @ np.linalg.solve(np.exp(2j * np.pi * f * dt) * np.eye(len(Phi)) - Phi, L)
+        out.append(dt * np.sum(np.abs(h) ** 2))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("defective", [False, True])
+def test_displacement_psd_equals_a_solve_per_frequency(defective):
+    """The modal form of the PSD against a solve per frequency: on a lightly damped,
+    non-normal loop, and on a nearly defective one (a Jordan block split by 1e-20, cond(V)
+    1e10), where the modal form is 2e-7 off (more than the tolerance) and the solves must be
+    taken."""
+    from tail_buffet_ros.simulation.integrate import DiscreteLoop
+
+    rng = np.random.default_rng(3)
+    dt, n = 1e-3, 40
+    poles = np.exp(dt * (-2.0 + 1j * 2 * np.pi * rng.uniform(5, 60, n // 2)))
+    blocks = [np.array([[p.real, p.imag], [-p.imag, p.real]]) for p in poles]
+    T = np.eye(n) + 0.3 * rng.normal(size=(n, n))  # non-normal, well conditioned
+    Phi = T @ scipy.linalg.block_diag(*blocks) @ np.linalg.inv(T)
+    if defective:
+        Phi[:2, :2] = [[0.99, 1.0], [1e-20, 0.99]]
+        Phi[:2, 2:] = Phi[2:, :2] = 0.0
+    L, C = rng.normal(size=(n, 3)), rng.normal(size=(1, n))
+    loop = DiscreteLoop(Phi=Phi, L=L, C_A=C, C_V=C, G=L, dt=dt)
+    f = np.linspace(1.0, 80.0, 300)
+    np.testing.assert_allclose(
+        displacement_psd(loop, f, dt), _solved_psd(Phi, L, C, f, dt), rtol=1e-7
+    )

@@ -366,15 +366,24 @@ class SampledEvaluation:
         return loop_statistics(loop)
 
 
+#: Largest condition number of the eigenvectors with which :func:`displacement_psd` takes the
+#: modal form (error ~ 1e8 eps ~ 2e-8 relative); above it, a solve per frequency.
+MODAL_PSD_MAX_COND = 1e8
+
+
 def displacement_psd(loop: DiscreteLoop, freq_hz: np.ndarray, dt: float) -> np.ndarray:
     """Two-sided PSD of z_A (m^2 s/rad) of the sampled loop, dt |C_A (z I - Phi)^-1 L|^2.
 
     Scaled so that (1 / 2 pi) int S d omega over the Nyquist band is the sampled variance.
     """
-    n = loop.Phi.shape[0]
-    out = np.empty(len(freq_hz))
-    for i, f in enumerate(freq_hz):
-        z = np.exp(2j * np.pi * f * dt)
-        h = loop.C_A @ np.linalg.solve(z * np.eye(n) - loop.Phi, loop.L)
-        out[i] = dt * float(np.sum(np.abs(h) ** 2))
-    return out
+    z = np.exp(2j * np.pi * np.asarray(freq_hz, dtype=float) * dt)
+    lam, V = np.linalg.eig(loop.Phi)
+    if np.linalg.cond(V) <= MODAL_PSD_MAX_COND:
+        # Modal form, one eigendecomposition for the grid: C V (z I - Lambda)^-1 V^-1 L, its
+        # relative error about cond(V) eps; a solve per frequency was 40 % of a cached simulate.
+        CV, WL = loop.C_A @ V, np.linalg.solve(V, loop.L)
+        h = np.einsum("pi,fi,im->fpm", CV, 1.0 / (z[:, None] - lam[None, :]), WL)
+    else:  # (nearly) defective: a solve per frequency
+        eye = np.eye(loop.Phi.shape[0])
+        h = np.array([loop.C_A @ np.linalg.solve(zk * eye - loop.Phi, loop.L) for zk in z])
+    return dt * np.sum(np.abs(h) ** 2, axis=(1, 2))

@@ -91,10 +91,9 @@ def _solved_psd(Phi, L, C, freq_hz, dt):
 
 @pytest.mark.parametrize("defective", [False, True])
 def test_displacement_psd_equals_a_solve_per_frequency(defective):
-    """The modal form of the PSD against a solve per frequency: on a lightly damped,
-    non-normal loop, and on a nearly defective one (a Jordan block split by 1e-20, cond(V)
-    1e10), where the modal form is 2e-7 off (more than the tolerance) and the solves must be
-    taken."""
+    """The PSD from one Schur form against a solve per frequency: on a lightly damped,
+    non-normal loop, and on a nearly defective one (a Jordan block split by 1e-20, where a
+    modal form would be 2e-7 off: cond(V) 1e10)."""
     from tail_buffet_ros.simulation.integrate import DiscreteLoop
 
     rng = np.random.default_rng(3)

@@ -366,24 +366,19 @@ class SampledEvaluation:
         return loop_statistics(loop)
 
 
-#: Largest condition number of the eigenvectors with which :func:`displacement_psd` takes the
-#: modal form (error ~ 1e8 eps ~ 2e-8 relative); above it, a solve per frequency.
-MODAL_PSD_MAX_COND = 1e8
-
-
 def displacement_psd(loop: DiscreteLoop, freq_hz: np.ndarray, dt: float) -> np.ndarray:
     """Two-sided PSD of z_A (m^2 s/rad) of the sampled loop, dt |C_A (z I - Phi)^-1 L|^2.
 
     Scaled so that (1 / 2 pi) int S d omega over the Nyquist band is the sampled variance.
     """
+    from scipy.linalg import schur, solve_triangular
+
     z = np.exp(2j * np.pi * np.asarray(freq_hz, dtype=float) * dt)
-    lam, V = np.linalg.eig(loop.Phi)
-    if np.linalg.cond(V) <= MODAL_PSD_MAX_COND:
-        # Modal form, one eigendecomposition for the grid: C V (z I - Lambda)^-1 V^-1 L, its
-        # relative error about cond(V) eps; a solve per frequency was 40 % of a cached simulate.
-        CV, WL = loop.C_A @ V, np.linalg.solve(V, loop.L)
-        h = np.einsum("pi,fi,im->fpm", CV, 1.0 / (z[:, None] - lam[None, :]), WL)
-    else:  # (nearly) defective: a solve per frequency
-        eye = np.eye(loop.Phi.shape[0])
-        h = np.array([loop.C_A @ np.linalg.solve(zk * eye - loop.Phi, loop.L) for zk in z])
+    # One complex Schur form Phi = Q T Q^H for the grid, then a triangular solve per frequency:
+    # n^2 work each instead of an LU's n^3 (which was 40 % of a cached simulate), and unitary,
+    # so no conditioning is lost (a modal form is not, for the loops' repeated eigenvalues).
+    T, Q = schur(loop.Phi, output="complex")
+    CQ, QL = loop.C_A @ Q, Q.conj().T @ loop.L
+    eye = np.eye(T.shape[0])
+    h = np.array([CQ @ solve_triangular(zk * eye - T, QL) for zk in z])
     return dt * np.sum(np.abs(h) ** 2, axis=(1, 2))

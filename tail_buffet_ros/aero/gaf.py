@@ -170,10 +170,13 @@ def table_grid(config: TailConfig, structure: Structure) -> tuple[PanelGrid, np.
     return fin_grid(config), k, reference_length(config)
 
 
-def table_influence_matrices(config: TailConfig, structure: Structure) -> np.ndarray:
-    """Q_jj(k) of ``config``'s GAF tables (:func:`influence_matrices`, cached): what every
-    table of the config, of any number of modes, is computed from."""
-    return influence_matrices(config, *table_grid(config, structure))
+def shared_table_inputs(config: TailConfig, structure: Structure) -> None:
+    """Build (into the cache) what every GAF table of ``config``, of any number of modes, is
+    computed from: the DLM's Q_jj(k) and the computed modes' values at the panels; e.g. once,
+    before tables of two sizes are built in two processes."""
+    grid, k, b_ref = table_grid(config, structure)
+    influence_matrices(config, grid, k, b_ref)
+    modal_normalwash(structure, grid, len(structure.fe.freq_hz))
 
 
 def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = None) -> GAFTable:

@@ -90,7 +90,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
 
     from ..aero import checks
     from ..aero.aeroelastic import cached_pk_solution, cached_stability_sweep, divergence_speed
-    from ..aero.gaf import fin_grid, lift_curve_slope, table_influence_matrices
+    from ..aero.gaf import fin_grid, lift_curve_slope, shared_table_inputs
     from ..aero.model import build_aero_model, cached_fit
     from ..io.resources import check_aero_memory
     from ..structure.modal import Structure
@@ -98,11 +98,11 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     cfg: TailConfig = args.tail
     a = cfg.aero
     speeds = np.linspace(a.sweep.v_min, a.sweep.v_max, a.sweep.n)
-    # The DLM first (on every core), then the check with all modes on the second core while
-    # the retained modes' table, fit and checks are built on this one.
+    # The DLM (on every core) and the mode values at the panels first, then the check with all
+    # modes on the second core while the retained modes' table, fit and checks are built here.
     check_aero_memory(cfg)  # a grid too big for this machine refused before anything
     structure = Structure.from_config(cfg)
-    table_influence_matrices(cfg, structure)
+    shared_table_inputs(cfg, structure)
     with checks.modal_truncation_ahead(cfg, speeds):
         model = build_aero_model(cfg, structure=structure)
         roger = cached_fit(cfg, model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)

@@ -117,7 +117,7 @@ class Structure:
         Returns two (n_points, n_modes) arrays (m and 1 per unit modal coordinate).
         """
         n = n_modes or self.config.modal.n_modes
-        modes = self.fe.uz_modes[:, :n]
+        modes = self.fe.uz_modes  # every computed mode: one entry serves tables of any size
         xy = np.asarray(xy, dtype=float)
 
         def build() -> tuple[np.ndarray, np.ndarray]:
@@ -126,10 +126,11 @@ class Structure:
 
         # Cached by the mesh, the modes and the points themselves, so an FE model solved
         # uncached (a layout study's) never meets another's values.
-        key = cache.digest("points", self.fe.mesh_p, self.fe.mesh_t, modes, xy)
-        return cache.cached(
+        key = cache.digest("points-all", self.fe.mesh_p, self.fe.mesh_t, modes, xy)
+        value, dx = cache.cached(
             "points", key, build, lambda r: {"value": r[0], "dx": r[1]}, _value_and_slope
         )
+        return value[:, :n], dx[:, :n]
 
     def modal_model(self, n_modes: int | None = None) -> ModalModel:
         """Eqs. (15)-(17) with ``n_modes`` (default ``modal.n_modes``) and Rayleigh damping."""

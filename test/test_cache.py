@@ -201,29 +201,37 @@ def test_stability_sweep_is_rebuilt_when_an_input_changes(folder, monkeypatch):
     assert len(calls) == 1 + 2 * len(changes)
 
 
-def test_a_fit_is_not_reused_for_another_table_of_the_same_config(tmp_path, monkeypatch):
-    """The fit is keyed by its GAF table too: a table with the same config but other values
-    (a study's stiffness scale moves an automatic k_max) gets its own fit, not the first's."""
+def test_a_fit_is_keyed_by_its_table_and_settings_only(folder, monkeypatch):
+    """The fit depends on its GAF table and settings alone: the same table (a study's other
+    airspeed: k and Q do not change with it) loads the first fit; a table of other values (a
+    scaled stiffness moves an automatic k_max) or other settings is fitted again, as fresh."""
     import dataclasses
 
-    import numpy as np
-
+    from tail_buffet_ros.aero import model
     from tail_buffet_ros.aero.gaf import GAFTable
-    from tail_buffet_ros.aero.model import cached_fit
-    from tail_buffet_ros.config.tail import load_config
 
-    monkeypatch.setenv("TAIL_BUFFET_CACHE", str(tmp_path))
-    cfg = load_config()
     k = np.geomspace(0.01, 1.0, 12)
     s = 1j * k[:, None, None]
     base = np.array([[2.0, 0.3], [0.1, 1.5]])
     table = GAFTable(k=k, Q=base + s * base.T + s / (s + 0.2), Q0=base + 0.0, b_ref=0.5)
-    other = dataclasses.replace(table, k=1.3 * k)
-    first = cached_fit(cfg, table, "roger", 2, True)
-    second = cached_fit(cfg, other, "roger", 2, True)
-    fresh = cached_fit(cfg, other, "roger", 2, True)  # now loaded: the same as built
-    assert not np.allclose(first.A1, second.A1)
-    np.testing.assert_array_equal(second.A1, fresh.A1)
+    calls = _counted(monkeypatch, model, "fit_rfa")
+    first = model.cached_fit(table, "roger", 2, True)
+    same = model.cached_fit(dataclasses.replace(table, Q=table.Q.copy()), "roger", 2, True)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(same.A1, first.A1)
+    others = {
+        "k": (dataclasses.replace(table, k=1.3 * k), "roger", 2, True),
+        "b_ref": (dataclasses.replace(table, b_ref=0.6), "roger", 2, True),
+        "lags": (table, "roger", 3, True),
+        "k0": (table, "roger", 2, False),
+        "method": (table, "minimum_state", 2, True),
+    }
+    for what, args in others.items():
+        got = model.cached_fit(*args)
+        fresh = model.fit_rfa(*args)
+        np.testing.assert_array_equal(got.A1, fresh.A1, err_msg=what)
+        assert got.n_lag == args[2] and got.method == args[1], what
+    assert len(calls) == 1 + 2 * len(others)
 
 
 def test_pod_is_cached_and_rebuilt_for_another_spectrum_or_fraction(folder, monkeypatch):

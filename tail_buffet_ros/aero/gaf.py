@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..io import cache
-from ..config.tail import TailConfig, section_hash
+from ..config.tail import TailConfig
 from ..parallel import process_count, split_map
 from ..structure.modal import Structure
 from .dlm import aic_cache_key, pressure_influence, steady_influence
@@ -183,10 +183,11 @@ def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = No
     """The GAF table of ``config`` for the first ``n_modes`` modes (default: all computed) of
     ``structure``.
 
-    Cached per number of modes, keyed by the config's aerodynamic sections, the influence
-    matrices' key and the mesh and mode shapes themselves (so a structure not built from the
-    config, a study's scaled or a layout's uncached one, keys its own modes): a cached stage
-    skips the mode-shape evaluation at the panels and Eq. (20).
+    Cached per number of modes, keyed by all it is computed from: the influence matrices' key,
+    the mesh and mode shapes themselves (a structure not built from the config, a study's
+    scaled or a layout's uncached one, keys its own modes), k and b_R; not by the config, so a
+    study's airspeeds share one table. A cached stage skips the mode-shape evaluation at the
+    panels and Eq. (20).
     """
     n = n_modes or len(structure.fe.freq_hz)
     grid, k, b_ref = table_grid(config, structure)
@@ -201,17 +202,10 @@ def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = No
         return GAFTable(k=k, Q=Q, Q0=Q0, b_ref=b_ref)
 
     fe = structure.fe
-    modes = cache.digest(fe.mesh_p, fe.mesh_t, fe.uz_modes[:, :n])
-    inputs = f"{modes}|{influence_key(config, grid, k, b_ref)}"
-    key = aero_cache_key(config, f"{GAF_SCHEMA}|{n}|{inputs}")
+    influence = influence_key(config, grid, k, b_ref)
+    modes = (fe.mesh_p, fe.mesh_t, fe.uz_modes[:, :n])
+    key = cache.digest(GAF_SCHEMA, influence, *modes, k, np.array(b_ref))
     return cache.cached("gaf", key, build, GAFTable.to_arrays, GAFTable.from_arrays)
-
-
-def aero_cache_key(config: TailConfig, salt: str = "") -> str:
-    """Hash of the config sections that define the aerodynamic model (structure included)."""
-    return section_hash(
-        config, ("geometry", "material", "mesh", "piezo", "patches", "modal", "aero"), salt
-    )
 
 
 def lift_curve_slope(grid: PanelGrid, mach: float) -> float:

@@ -8,6 +8,8 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import numpy as np
+
 
 from ..io import cache
 from ..config.tail import TailConfig
@@ -15,7 +17,7 @@ from ..io.resources import check_aero_memory
 from ..structure.modal import ModalModel, Structure
 from . import checks
 from .aeroelastic import AeroelasticSystem, aeroelastic_state_space
-from .gaf import GAFTable, aero_cache_key, gaf_table
+from .gaf import GAFTable, gaf_table
 from .rfa import RationalApproximation, fit_rfa
 
 log = logging.getLogger(__name__)
@@ -45,15 +47,15 @@ class AeroModel:
         )
 
 
-def cached_fit(
-    config: TailConfig, table: GAFTable, method: str, n_lag: int, match_k0: bool
-) -> RationalApproximation:
-    """Fit (or load) the rational approximation of ``table``; keyed by the config, the settings
-    and the table itself (a study's scaled stiffness moves k_max: auto, not the config)."""
-    table_key = cache.digest(table.k, table.Q, table.Q0, table.b_ref)
-    key = aero_cache_key(
-        config, f"{RFA_SCHEMA}|{method}|{n_lag}|{match_k0}|{table.n_modes}|{table_key}"
-    )
+def _table_arrays(table: GAFTable) -> tuple[np.ndarray, ...]:
+    return table.k, table.Q, table.Q0, np.array(table.b_ref)
+
+
+def cached_fit(table: GAFTable, method: str, n_lag: int, match_k0: bool) -> RationalApproximation:
+    """Fit (or load) the rational approximation of ``table``; keyed by the table itself and the
+    fit's settings, all it depends on (not by the config: a study's airspeeds share one fit of
+    one table, and a scaled stiffness, which moves k_max: auto, gets its own)."""
+    key = cache.digest(RFA_SCHEMA, method, str(n_lag), str(match_k0), *_table_arrays(table))
     return cache.cached(
         "rfa",
         key,
@@ -69,7 +71,7 @@ def configured_fit(config: TailConfig, table: GAFTable) -> RationalApproximation
     r = config.aero.rfa
     tried = []
     for n_lag in range(r.n_lag, r.max_lag + 1):
-        fit = cached_fit(config, table, r.method, n_lag, r.match_k0)
+        fit = cached_fit(table, r.method, n_lag, r.match_k0)
         if fit.rel_error <= r.tolerance:
             return fit
         tried.append(fit)

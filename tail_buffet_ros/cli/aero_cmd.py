@@ -33,13 +33,13 @@ def fit_study(model: AeroModel, max_lag: int) -> list[dict[str, Any]]:
     """Fit error against the number of aerodynamic states, minimum state and Roger."""
     from ..aero.model import cached_fit
 
-    cfg, table, r = model.config, model.table, model.config.aero.rfa
+    table, r = model.table, model.config.aero.rfa
     n = table.n_modes
     rows = []
     lags = {"minimum_state": range(1, max_lag + 1), "roger": range(1, max(1, max_lag // 2) + 1)}
     for method, n_lags in lags.items():
         for n_lag in n_lags:
-            fit = cached_fit(cfg, table, method, n_lag, r.match_k0)
+            fit = cached_fit(table, method, n_lag, r.match_k0)
             rows.append(
                 {
                     "method": method,
@@ -105,7 +105,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     shared_table_inputs(cfg, structure)
     with checks.modal_truncation_ahead(cfg, speeds):
         model = build_aero_model(cfg, structure=structure)
-        roger = cached_fit(cfg, model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
+        roger = cached_fit(model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
         sweep = cached_stability_sweep(
             model.modal, model.rfa, a.air_density, model.table.b_ref, speeds
         )

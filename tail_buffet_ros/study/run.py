@@ -4,9 +4,11 @@
 * Shared inputs are built once on the client: the base config with its GAF reduced frequencies
   fixed (``layout.study_base``, so that every point reuses the same DLM influence matrices),
   its FE model (scattered to the workers: no point solves an FE problem), the DLM influence
-  matrices of every Mach number on the grid (into the model cache, where the workers load them
-  from; a worker without that cache folder builds them once and caches them itself) and, for a
-  ``fixed`` study, the base point's tuned controller (scattered).
+  matrices, GAF tables and rational fits (of the retained modes and of the spillover plant's)
+  of every Mach number on the grid, which every point of that Mach number shares (into the
+  model cache, where the workers load them from; a worker without that cache folder builds
+  them once and caches them itself) and, for a ``fixed`` study, the base point's tuned
+  controller (scattered).
 * Each point is cached (``study-point`` entries of :mod:`..io.cache`) under a hash of the base
   config, the point and the study's options, by the client as it arrives: an interrupted study
   resumes with the missing points only; the rows finished before Ctrl-C are in results.csv.
@@ -76,17 +78,23 @@ class StudyResult:
 
 def prepare_inputs(study: StudySpec, config: TailConfig) -> StudyInputs:
     """Build the shared inputs on the client (module docstring)."""
-    from ..aero.gaf import gaf_table
+    from ..aero.model import build_aero_model
     from ..control_design.layout import study_base
-    from ..control_design.tail_design import control_problem, tuned_controller
+    from ..control_design.registry import controller_kind
+    from ..control_design.tail_design import control_problem, spillover_modes, tuned_controller
     from ..structure.modal import Structure
 
     base = study_base(config)
     structure = Structure.from_config(base)
     mach = study.axes.mach
-    for m in sorted(set(mach.values)) if mach is not None and not mach.random else ():
+    machs = sorted(set(mach.values)) if mach is not None and not mach.random else [base.aero.mach]
+    n_big, skipped = spillover_modes(base, controller_kind(base.control.controller).full_state)
+    for m in machs:
+        # The k grid is fixed and the modes are the base ones (a stiffness scale moves only
+        # the frequencies), so every point of this Mach number has these GAF tables and fits.
         cfg = dataclasses.replace(base, aero=dataclasses.replace(base.aero, mach=m))
-        gaf_table(cfg, structure, base.modal.n_modes)  # its influence matrices into the cache
+        for n in (base.modal.n_modes, *((n_big,) if study.spillover and not skipped else ())):
+            build_aero_model(cfg, n_modes=n, structure=structure)
     fixed = None
     if study.controller == "fixed":
         fixed = tuned_controller(base, control_problem(base, structure=structure))

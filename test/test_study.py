@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import logging
 import math
 
 import numpy as np
@@ -213,9 +214,13 @@ def _without_empty(rows: list[dict]) -> list[dict]:
 
 
 @pytest.mark.slow
-def test_the_same_figures_from_two_workers_one_worker_and_a_serial_loop(study_config, tmp_path):
+def test_the_same_figures_from_two_workers_one_worker_and_a_serial_loop(
+    study_config, tmp_path, caplog
+):
     """To 1e-12: a serial loop of ``evaluate_point`` (one BLAS thread, as the workers have),
-    ``run_study`` on one worker and ``tail-buffet study`` on a 2-worker LocalCluster."""
+    ``run_study`` on one worker and ``tail-buffet study`` on a 2-worker LocalCluster, whose
+    progress bar and shutdown log nothing from the cluster (its closing steps and the progress
+    feed's cancellation were logged, as a traceback, after every study)."""
     from threadpoolctl import threadpool_limits
 
     from tail_buffet_ros.cli.main import main
@@ -249,7 +254,15 @@ def test_the_same_figures_from_two_workers_one_worker_and_a_serial_loop(study_co
     spec.write_text(yaml.safe_dump(raw))
     out = tmp_path / "two"
     argv = ["study", "--config", str(tail), "--spec", str(spec), "--out", str(out)]
-    assert main([*argv, "--workers", "2", "--restart", "-q"]) == 0
+    with caplog.at_level(logging.INFO):
+        assert main([*argv, "--workers", "2", "--restart"]) == 0  # with the progress bar
+    noise = [
+        f"{r.name}: {r.getMessage()}"
+        for r in caplog.records
+        if r.name.startswith("distributed")
+        and (r.levelno >= logging.ERROR or "Remove client" in r.getMessage())
+    ]
+    assert not noise, noise
     two = _csv_rows(out / "results.csv")
     _assert_same_rows(_without_empty(serial), _without_empty(two))
     summary = json.loads((out / "summary.json").read_text())

@@ -343,9 +343,27 @@ def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
         client.register_plugin(one_blas_thread_plugin())
         yield client
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # Closing logs each step at INFO (LocalCluster restores the level first) and the
+        # progress feed's cancellation as an error: the study's results are written by then.
+        with _distributed_logs(logging.CRITICAL):
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+@contextlib.contextmanager
+def _distributed_logs(level: int) -> Iterator[None]:
+    """The ``distributed`` loggers at ``level`` inside the block, as they were after it."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    loggers = [logging.getLogger(n) for n in ["distributed", *names]]
+    before = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(level)
+    try:
+        yield
+    finally:
+        for lg, was in zip(loggers, before):
+            lg.setLevel(was)
 
 
 def heatmap_grid(

@@ -12,7 +12,8 @@
 * Each point is cached (``study-point`` entries of :mod:`..io.cache`) under a hash of the base
   config, the point and the study's options, by the client as it arrives: an interrupted study
   resumes with the missing points only; the rows finished before Ctrl-C are in results.csv.
-* Workers are processes with one thread and one BLAS thread each (:func:`one_blas_thread_plugin`).
+* Workers are processes with one thread and one BLAS thread each and no statistical profiler
+  (:func:`study_worker_plugin`).
 """
 
 from __future__ import annotations
@@ -303,28 +304,34 @@ def _progress_bar(client, futures):
     return thread
 
 
-def one_blas_thread_plugin():
-    """A worker plugin: one BLAS thread per worker process (``layout.one_blas_thread``), also
-    on workers that join a running cluster (built here: distributed is imported when used)."""
+def study_worker_plugin():
+    """A worker plugin, also on workers that join a running cluster: one BLAS thread per worker
+    process (``layout.one_blas_thread``), and no statistical profiler (its stack sampling every
+    10 ms made a point 25-30 % slower inside a worker: ``bench/study_scaling.py``, 1.28x against
+    1.51x on two workers). Built here: distributed is imported when used."""
     from distributed import WorkerPlugin
 
-    class OneBlasThread(WorkerPlugin):
+    class StudyWorker(WorkerPlugin):
         idempotent = True
-        name = "tail-buffet-one-blas-thread"
+        name = "tail-buffet-study-worker"
 
         def setup(self, worker) -> None:
             from ..control_design.layout import one_blas_thread
 
             one_blas_thread()
+            for name in ("profile", "profile-cycle"):
+                callback = worker.periodic_callbacks.pop(name, None)
+                if callback is not None:
+                    callback.stop()
 
-    return OneBlasThread()
+    return StudyWorker()
 
 
 @contextlib.contextmanager
 def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
     """A ``distributed.Client``: of a new LocalCluster of ``workers`` single-threaded processes
     on 127.0.0.1 (no dashboard), or of the scheduler at ``tcp://HOST:PORT``; every worker runs
-    one BLAS thread."""
+    one BLAS thread and no profiler (:func:`study_worker_plugin`)."""
     from distributed import Client, LocalCluster
 
     if scheduler == "local":
@@ -340,7 +347,7 @@ def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
     else:
         cluster, client = None, Client(scheduler, timeout=30)
     try:
-        client.register_plugin(one_blas_thread_plugin())
+        client.register_plugin(study_worker_plugin())
         yield client
     finally:
         # Closing logs each step at INFO (LocalCluster restores the level first) and the

@@ -304,11 +304,18 @@ def _progress_bar(client, futures):
     return thread
 
 
+#: A study worker's event-loop callbacks slowed down (ms): the 20 ms tick and the 0.5 s system
+#: monitor wake the event loop thread, whose GIL hand-overs slow the point's own thread (two
+#: workers 1.45-1.48x the serial loop with them, 1.58-1.64x without: bench/study_scaling.py).
+WORKER_CALLBACK_MS = {"tick": 1000, "monitor": 5000}
+
+
 def study_worker_plugin():
     """A worker plugin, also on workers that join a running cluster: one BLAS thread per worker
-    process (``layout.one_blas_thread``), and no statistical profiler (its stack sampling every
-    10 ms made a point 25-30 % slower inside a worker: ``bench/study_scaling.py``, 1.28x against
-    1.51x on two workers). Built here: distributed is imported when used."""
+    process (``layout.one_blas_thread``), no statistical profiler (its stack sampling every
+    10 ms made a point 25-30 % slower inside a worker: 1.28x against 1.51x on two workers) and
+    the event loop's housekeeping less often (:data:`WORKER_CALLBACK_MS`). Built here:
+    distributed is imported when used."""
     from distributed import WorkerPlugin
 
     class StudyWorker(WorkerPlugin):
@@ -323,6 +330,13 @@ def study_worker_plugin():
                 callback = worker.periodic_callbacks.pop(name, None)
                 if callback is not None:
                     callback.stop()
+            for name, ms in WORKER_CALLBACK_MS.items():
+                callback = worker.periodic_callbacks.get(name)
+                if callback is not None:
+                    callback.stop()
+                    callback.callback_time = ms
+                    callback.start()
+            worker._tick_interval = WORKER_CALLBACK_MS["tick"] / 1000  # its own delay check
 
     return StudyWorker()
 

@@ -374,3 +374,75 @@ def test_redesign_tunes_at_each_point_and_compare_puts_it_beside_the_fixed_desig
     # tuned within the voltage limit at the point (the best static output feedback may stay
     # below it: its reduction peaks before the limit)
     assert redesign["max_3sigma_voltage"] <= study_config.control.voltage_limit * (1 + 1e-3)
+
+
+def test_ctrl_c_on_a_cluster_keeps_the_finished_rows_and_leaves_nothing_running(
+    study_config, tmp_path, monkeypatch
+):
+    """Ctrl-C while the client takes in the cluster's results (the KeyboardInterrupt raised
+    where the second row is cached): the study raises it, the rows received are in results.csv,
+    the points still queued or running are cancelled on the cluster, and a resumed study on the
+    same cluster computes only the points not cached."""
+
+    import tail_buffet_ros.study.run as run
+
+    study = parse_study_spec(_spec(axes={"airspeed": {"values": [46.0, 47.0, 48.0, 49.0]}}))
+    real_save, saved = run._save_point, []
+
+    def interrupted(key, row):
+        if saved:
+            raise KeyboardInterrupt
+        saved.append(row["airspeed"])
+        real_save(key, row)
+
+    monkeypatch.setattr(run, "_save_point", interrupted)
+
+    def points_on_the_scheduler(dask_scheduler) -> list[str]:
+        return [str(k) for k in dask_scheduler.tasks if str(k).startswith("study-point-")]
+
+    with run.study_client("local", 1) as client:
+        with pytest.raises(KeyboardInterrupt) as interrupt:
+            run.run_study(study, study_config, tmp_path, client=client)
+        # cancelled, not merely dropped: the traceback (held here) still holds the futures
+        assert interrupt.traceback and not client.run_on_scheduler(points_on_the_scheduler)
+        written = [r["airspeed"] for r in _csv_rows(tmp_path / "results.csv")]
+        assert saved[0] in written and len(written) == 2  # the cached row and the one received
+        monkeypatch.setattr(run, "_save_point", real_save)
+        resumed = run.run_study(study, study_config, tmp_path, client=client)
+    assert (resumed.n_cached, resumed.n_computed) == (1, 3)
+    assert all(r["error"] == "" for r in resumed.rows) and len(resumed.rows) == 4
+
+
+def test_a_worker_lost_mid_study_costs_its_point_a_rerun_not_the_study(
+    study_config, tmp_path, monkeypatch
+):
+    """One of two workers killed (SIGKILL) while both compute points: Dask runs the lost point
+    again (its nanny starts a new worker), and every row comes out, without error, equal to a
+    serial evaluation."""
+    import os
+    import signal
+
+    import tail_buffet_ros.study.run as run
+    from tail_buffet_ros.study.point import evaluate_point
+
+    study = parse_study_spec(_spec(axes={"airspeed": {"values": [44.0, 46.0, 48.0, 50.0]}}))
+    real_save, killed = run._save_point, []
+    with run.study_client("local", 2) as client:
+        pids = list(client.run(os.getpid).values())
+
+        def kill_one_worker(key, row):
+            if not killed:  # the first row: both workers busy with the next points
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+            real_save(key, row)
+
+        monkeypatch.setattr(run, "_save_point", kill_one_worker)
+        result = run.run_study(study, study_config, tmp_path, client=client, resume=False)
+        assert pids[0] not in client.run(os.getpid).values()  # it was replaced
+    assert killed and len(result.rows) == 4
+    assert all(r["error"] == "" for r in result.rows), [r["error"] for r in result.rows]
+    inputs = run.prepare_inputs(study, study_config)
+    for row in result.rows:
+        point = {"airspeed": row["airspeed"]}
+        fresh = evaluate_point(inputs.base, inputs.fe, point, inputs.fixed)
+        assert row["reduction_pct"] == pytest.approx(fresh["reduction_pct"], rel=1e-12)

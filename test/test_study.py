@@ -386,7 +386,8 @@ def test_ctrl_c_on_a_cluster_keeps_the_finished_rows_and_leaves_nothing_running(
 
     import tail_buffet_ros.study.run as run
 
-    study = parse_study_spec(_spec(axes={"airspeed": {"values": [46.0, 47.0, 48.0, 49.0]}}))
+    # airspeeds of no other test: none of these points is cached yet
+    study = parse_study_spec(_spec(axes={"airspeed": {"values": [45.5, 46.5, 47.5, 48.5]}}))
     real_save, saved = run._save_point, []
 
     def interrupted(key, row):

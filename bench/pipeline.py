@@ -11,9 +11,10 @@ checkout, then DIR's: interleaved, never at the same time on two cores), with th
 - cached: the same five again on that cache;
 - ``--help`` and an argument error (a negative ``--duration``).
 
-Printed: the median seconds of each over the rounds, the cold chain's sum, the ratio this /
-baseline, the targets (cold chain <= 15 s, each cached command <= 1 s, ``--help`` <= 0.3 s)
-with PASS/MISS, and /proc/loadavg before each round.
+Both packages are byte-compiled first (:func:`byte_compile`). Printed: the median seconds of
+each over the rounds, the cold chain's sum, the ratio this / baseline, the targets (cold chain
+<= 15 s, each cached command <= 1 s, ``--help`` <= 0.3 s) with PASS/MISS, and /proc/loadavg
+before each round.
 """
 
 from __future__ import annotations
@@ -67,6 +68,16 @@ def one_round(code: Path, config: str | None) -> dict[str, float]:
     return row
 
 
+def byte_compile(code: Path) -> None:
+    """Byte-compile the package of ``code``, as ``pip install`` does for the installed command:
+    with PYTHONDONTWRITEBYTECODE set (as here) a checkout on PYTHONPATH otherwise compiles
+    every changed module in every process (0.06 s a command for this session's changes, all
+    of the baseline's modules in a fresh worktree)."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(code / "tail_buffet_ros")], check=True
+    )
+
+
 def medians(rows: list[dict[str, float]]) -> dict[str, float]:
     return {k: statistics.median(r[k] for r in rows) for k in rows[0]}
 
@@ -79,6 +90,8 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     codes = {"this": HERE} | ({"baseline": args.baseline.resolve()} if args.baseline else {})
+    for code in codes.values():
+        byte_compile(code)
     runs: dict[str, list] = {name: [] for name in codes}
     for k in range(args.rounds):
         for name, code in codes.items():

@@ -101,6 +101,25 @@ def test_study_refuses_ranks_and_verifies(coarse):
     assert best.max_3sigma_voltage <= coarse.control.voltage_limit * (1 + 1e-9)
 
 
+def test_screening_on_the_study_engine_equals_the_serial_map(coarse):
+    """The layout study's evaluations through a 2-worker Dask cluster (``cluster_map``, what
+    ``layout --workers 2`` runs) give the serial map's screening, in its order, to the
+    screening's own accuracy: its bound is found to 0.05 % (``SCREEN_TOLERANCE``), and each
+    process's FE eigensolver starts from its own random vector, so the root-finder may stop a
+    step apart (1e-6 measured)."""
+    from tail_buffet_ros.study.run import cluster_map, study_client
+
+    layouts = [Layout(2, 2, (0.05, 0.95), (0.0, 0.4)), Layout(2, 2, (0.4, 0.6), (0.0, 0.4))]
+    kw = dict(max_added_mass=0.25, max_patches=12, mesh=None, n_verify=0)
+    serial = study.run_study(coarse, layouts, **kw)
+    with study_client("local", 2) as client:
+        engine = study.run_study(coarse, layouts, mapper=cluster_map(client), **kw)
+    assert [s.layout for s in engine.screened] == [s.layout for s in serial.screened] == layouts
+    for got, want in zip(engine.screened, serial.screened):
+        assert got.bound is not None and got.bound == pytest.approx(want.bound, rel=5e-4)
+        assert got.added_mass_fraction == want.added_mass_fraction
+
+
 def test_screening_reuses_the_dlm_influence_matrices(coarse, monkeypatch):
     """The study fixes the reduced frequencies, so a layout whose modes differ still finds the
     influence matrices of the first one in the cache: computing them again fails the test."""

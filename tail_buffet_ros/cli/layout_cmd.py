@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TYPE_CHECKING
 
 from ..config.tail import LAYOUT_FACES as FACES
@@ -33,7 +32,7 @@ SCALAR_OPTIONS = (
     ("max_added_mass", float, 0.25, (0.0, 2.0), "patch mass at most this fraction of the fin's"),
     ("max_patches", int, 12, (1, 36), "at most this many patches"),
     ("verify", int, 3, (0, 50), "best layouts verified on the configured mesh"),
-    ("workers", int, 1, (1, 64), "processes screening layouts"),
+    ("workers", int, 1, (1, 64), "Dask workers screening layouts (a local cluster)"),
 )
 
 
@@ -147,7 +146,7 @@ def run_layout(args: argparse.Namespace) -> dict[str, Any]:
 
 def _run(args: argparse.Namespace) -> tuple[list, Any]:
     """The candidate layouts of the arguments and the study over them."""
-    from ..control_design.layout import candidates, one_blas_thread, run_study
+    from ..control_design.layout import candidates, run_study
 
     layouts = candidates(
         args.rows,
@@ -168,9 +167,13 @@ def _run(args: argparse.Namespace) -> tuple[list, Any]:
         mesh=args.screen_mesh or None,
         n_verify=args.verify,
     )
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers, initializer=one_blas_thread) as pool:
-            return layouts, run_study(args.tail, layouts, mapper=pool.map, **kw)
+    if args.workers > 1:  # on the study engine: a local Dask cluster of that many workers
+        from ..study.run import cluster_map, study_client
+
+        with study_client("local", args.workers) as client:
+            return layouts, run_study(
+                args.tail, layouts, mapper=cluster_map(client, "layout-screen"), **kw
+            )
     return layouts, run_study(args.tail, layouts, **kw)
 
 

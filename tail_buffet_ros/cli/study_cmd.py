@@ -59,8 +59,6 @@ def run_study_command(args: argparse.Namespace) -> dict[str, Any]:
     if not 1 <= args.workers <= MAX_WORKERS:
         raise ValueError(f"--workers {args.workers}; allowed: 1 to {MAX_WORKERS}")
     study = load_study_spec(args.spec)
-    # The cluster's own start and stop messages are not the study's progress.
-    logging.getLogger("distributed").setLevel(logging.WARNING)
     config = load_config(study.base) if study.base is not None else args.tail
     log.info("study: %d points, %s controller", study.n_points, study.controller)
     with study_client(args.scheduler, args.workers) as client:

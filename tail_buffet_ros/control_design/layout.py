@@ -15,9 +15,8 @@ at most a fraction of the fin's, a patch count) are
 2. verified (:func:`verify`), the best few, with the configured output controller on the
    configured mesh, with the spillover plant of twice the modes.
 
-Layouts run through a ``map`` (serial, or a process pool's, one BLAS thread per worker:
-:func:`one_blas_thread`); the project's distributed study engine takes its place when there is
-one.
+Layouts run through a ``map``: serial, or the study engine's over a Dask cluster
+(``study.run.cluster_map``, one BLAS thread per worker: :func:`one_blas_thread`).
 """
 
 from __future__ import annotations

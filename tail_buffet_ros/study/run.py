@@ -28,7 +28,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -341,6 +341,27 @@ def study_worker_plugin():
     return StudyWorker()
 
 
+def cluster_map(client, name: str = "map") -> Callable[[Callable, Iterable], Iterator]:
+    """A ``map`` over ``client``'s workers, results in order as they are needed (the layout
+    study's evaluations; tasks ``name-<run>-<i>``); Ctrl-C or an error cancels the ones not
+    yet taken."""
+    import uuid
+
+    def mapper(fn: Callable, items: Iterable) -> Iterator:
+        items = list(items)
+        run = uuid.uuid4().hex[:8]
+        keys = [f"{name}-{run}-{i}" for i in range(len(items))]
+        futures = client.map(fn, items, key=keys)
+        try:
+            for future in futures:
+                yield future.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+
+    return mapper
+
+
 @contextlib.contextmanager
 def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
     """A ``distributed.Client``: of a new LocalCluster of ``workers`` single-threaded processes
@@ -348,28 +369,30 @@ def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
     one BLAS thread and no profiler (:func:`study_worker_plugin`)."""
     from distributed import Client, LocalCluster
 
-    if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
-        client = Client(cluster)
-    else:
-        cluster, client = None, Client(scheduler, timeout=30)
-    try:
-        client.register_plugin(study_worker_plugin())
-        yield client
-    finally:
-        # Closing logs each step at INFO (LocalCluster restores the level first) and the
-        # progress feed's cancellation as an error: the study's results are written by then.
-        with _distributed_logs(logging.CRITICAL):
-            client.close()
-            if cluster is not None:
-                cluster.close()
+    # The cluster's own start and stop messages are not the run's progress: warnings only.
+    with _distributed_logs(logging.WARNING):
+        if scheduler == "local":
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            client = Client(cluster)
+        else:
+            cluster, client = None, Client(scheduler, timeout=30)
+        try:
+            client.register_plugin(study_worker_plugin())
+            yield client
+        finally:
+            # Closing logs each step (LocalCluster restores its level first) and the progress
+            # feed's cancellation as an error: the study's results are written by then.
+            with _distributed_logs(logging.CRITICAL):
+                client.close()
+                if cluster is not None:
+                    cluster.close()
 
 
 @contextlib.contextmanager

@@ -27,7 +27,15 @@ def _failing(key: str) -> None:
 def folder(tmp_path, monkeypatch):
     monkeypatch.setenv("TAIL_BUFFET_CACHE", str(tmp_path))
     monkeypatch.setattr(os, "cpu_count", lambda: 2)  # the second core it needs
+    # One thread, as in a command's process: earlier tests' Dask clients leave threads in the
+    # test process, where nothing may fork (the threaded tests below set their own count).
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
     return tmp_path
+
+
+def _threaded(monkeypatch) -> None:
+    """As in a process with a second thread (a node's executor, a Dask worker)."""
+    monkeypatch.setattr(threading, "active_count", lambda: 2)
 
 
 def _builder_pid(key: str) -> int | None:
@@ -45,19 +53,13 @@ def test_the_build_runs_in_another_process_and_is_done_after_the_block(folder):
 def test_nothing_runs_in_the_background_in_a_threaded_process_or_without_cache(
     folder, monkeypatch
 ):
-    stop = threading.Event()
-    thread = threading.Thread(target=stop.wait)
-    thread.start()
-    try:
-        with parallel.in_background(_entry_of_pid, "threaded"):
-            pass
-    finally:
-        stop.set()
-        thread.join()
-    assert _builder_pid("threaded") is None
     with cache.disabled(), parallel.in_background(_entry_of_pid, "off"):
         pass
     assert _builder_pid("off") is None
+    _threaded(monkeypatch)
+    with parallel.in_background(_entry_of_pid, "threaded"):
+        pass
+    assert _builder_pid("threaded") is None
 
 
 def test_a_failure_in_the_background_is_logged_not_raised(folder, caplog):
@@ -90,13 +92,21 @@ def test_a_forked_call_raises_its_error_here(folder):
         p.result()
 
 
-def test_a_forked_call_runs_here_in_a_threaded_process(folder):
+def test_a_forked_call_runs_here_in_a_threaded_process(folder, monkeypatch):
+    _threaded(monkeypatch)
+    with parallel.forked(os.getpid) as p:
+        assert not p.in_child and p.result() == os.getpid()
+
+
+def test_a_process_with_a_live_thread_counts_as_threaded():
+    """The rule the two tests above stand on: a second live thread is seen (and is not by the
+    time it has ended), whatever the suite's other threads."""
+    before = threading.active_count()
     stop = threading.Event()
     thread = threading.Thread(target=stop.wait)
     thread.start()
     try:
-        with parallel.forked(os.getpid) as p:
-            assert not p.in_child and p.result() == os.getpid()
+        assert threading.active_count() == before + 1 and parallel.process_count(2, 2) == 1
     finally:
         stop.set()
         thread.join()

@@ -112,17 +112,19 @@ def in_background(build: Callable[..., object], *args: object) -> Iterator[None]
     """``build(*args)`` in a second (forked) process while the block runs, waited for at the
     block's end; its result is dropped: ``build`` is a cached one, and the caller's own call
     after the block loads what it left in the cache (and reports its warnings, which the child
-    does not). Nothing runs in the background on one core, in a threaded process (forking one
-    is unsafe; :func:`process_count`) or with the cache off; a failure there is only logged,
-    since the caller's call then builds (and raises) itself.
+    does not). Nothing runs where :func:`forked` would run it in this process (one core, a
+    threaded process) or with the cache off; a failure there is only logged, since the
+    caller's call then builds (and raises) itself.
     """
     from .io import cache
 
-    if process_count(2) < 2 or cache.cache_dir() is None:
+    if cache.cache_dir() is None:
         yield
         return
     with forked(lambda: build(*args)) as pending:
         yield
+        if not pending.in_child:
+            return  # the caller's own call builds it
         try:
             pending.result()
         except Exception as err:  # noqa: BLE001 (the caller's own build reports it)

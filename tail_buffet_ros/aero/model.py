@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 from ..io import cache
 from ..config.tail import TailConfig
 from ..io.resources import check_aero_memory

@@ -306,7 +306,8 @@ def _progress_bar(client, futures):
 
 #: A study worker's event-loop callbacks slowed down (ms): the 20 ms tick and the 0.5 s system
 #: monitor wake the event loop thread, whose GIL hand-overs slow the point's own thread (two
-#: workers 1.45-1.48x the serial loop with them, 1.58-1.64x without: bench/study_scaling.py).
+#: workers, profiler off, 1.45-1.51x the serial loop with them, 1.58-1.64x with both slowed:
+#: bench/study_scaling.py --points 24).
 WORKER_CALLBACK_MS = {"tick": 1000, "monitor": 5000}
 
 

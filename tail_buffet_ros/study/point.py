@@ -87,6 +87,26 @@ def saturation_fraction(rms_V: np.ndarray, voltage_limit: float) -> float:
     return math.erfc(voltage_limit / (math.sqrt(2) * sigma)) if sigma > 0 else 0.0
 
 
+#: The modules a point imports on first use (:func:`_figures`): a study worker imports them
+#: as it starts (:func:`warm_up`), so its first point is not a second slower than the rest.
+POINT_MODULES = (
+    "tail_buffet_ros.aero.aeroelastic",
+    "tail_buffet_ros.control_design.synthesis",
+    "tail_buffet_ros.control_design.tail_design",
+    "tail_buffet_ros.metrics",
+    "tail_buffet_ros.structure.modal",
+    "tail_buffet_ros.quality",
+)
+
+
+def warm_up() -> None:
+    """Import what a point needs (:data:`POINT_MODULES`)."""
+    import importlib
+
+    for name in POINT_MODULES:
+        importlib.import_module(name)
+
+
 def evaluate_point(
     base: TailConfig,
     fe: FEModel,

@@ -24,6 +24,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -311,12 +312,23 @@ def _progress_bar(client, futures):
 WORKER_CALLBACK_MS = {"tick": 1000, "monitor": 5000}
 
 
+#: The nanny's environment for new worker processes without distributed's default
+#: MALLOC_TRIM_THRESHOLD_=65536 (glibc then gives freed heap back after every large temporary
+#: and faults it in again: a point 20 % slower, 0.267 s against 0.222 s in one process with
+#: that variable set; a worker 0.282 s with it, 0.245 s without). None unsets a variable
+#: (distributed.nanny._get_env_variables); a study worker's peak memory without it is 124 MB.
+WORKER_MALLOC_ENVIRON = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+#: Below this trim threshold (bytes) a worker warns that its points run slower.
+_SLOW_TRIM_THRESHOLD = 1 << 20
+
+
 def study_worker_plugin():
     """A worker plugin, also on workers that join a running cluster: one BLAS thread per worker
     process (``layout.one_blas_thread``), no statistical profiler (its stack sampling every
-    10 ms made a point 25-30 % slower inside a worker: 1.28x against 1.51x on two workers) and
-    the event loop's housekeeping less often (:data:`WORKER_CALLBACK_MS`). Built here:
-    distributed is imported when used."""
+    10 ms made a point 25-30 % slower inside a worker: 1.28x against 1.51x on two workers), the
+    point's modules imported (:func:`.point.warm_up`) and the event loop's housekeeping less
+    often (:data:`WORKER_CALLBACK_MS`); it warns on a worker started with a small glibc trim
+    threshold (:data:`WORKER_MALLOC_ENVIRON`). Built here: distributed is imported when used."""
     from distributed import WorkerPlugin
 
     class StudyWorker(WorkerPlugin):
@@ -325,8 +337,20 @@ def study_worker_plugin():
 
         def setup(self, worker) -> None:
             from ..control_design.layout import one_blas_thread
+            from .point import warm_up
 
             one_blas_thread()
+            warm_up()
+            trim = os.environ.get("MALLOC_TRIM_THRESHOLD_", "")
+            if trim.isdigit() and int(trim) < _SLOW_TRIM_THRESHOLD:
+                log.warning(
+                    "study worker %s: MALLOC_TRIM_THRESHOLD_=%s makes each point about 20 %% "
+                    "slower; start `dask worker` with MALLOC_TRIM_THRESHOLD_=%d in its "
+                    "environment",
+                    worker.address,
+                    trim,
+                    128 << 20,
+                )
             for name in ("profile", "profile-cycle"):
                 callback = worker.periodic_callbacks.pop(name, None)
                 if callback is not None:
@@ -368,10 +392,11 @@ def study_client(scheduler: str = "local", workers: int = 2) -> Iterator[Any]:
     """A ``distributed.Client``: of a new LocalCluster of ``workers`` single-threaded processes
     on 127.0.0.1 (no dashboard), or of the scheduler at ``tcp://HOST:PORT``; every worker runs
     one BLAS thread and no profiler (:func:`study_worker_plugin`)."""
+    import dask
     from distributed import Client, LocalCluster
 
     # The cluster's own start and stop messages are not the run's progress: warnings only.
-    with _distributed_logs(logging.WARNING):
+    with _distributed_logs(logging.WARNING), dask.config.set(WORKER_MALLOC_ENVIRON):
         if scheduler == "local":
             cluster = LocalCluster(
                 n_workers=workers,

@@ -3,7 +3,8 @@
 #   plant_node --ros-args --params-file config/nodes.yaml -p mode:=realtime   (pip install)
 # A value outside its range stops the node with an error naming it (exit code 2).
 # Topics (remappable with -r): /tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock,
-# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller.
+# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller, a managed
+# (lifecycle) node: /tail/controller_node/change_state, get_state, transition_event.
 # Written by `python -m tail_buffet_ros.nodes.parameters > config/nodes.yaml`; a test keeps it so.
 
 plant_node:
@@ -73,8 +74,12 @@ controller_node:
     error_fraction: 0.5
     # tail YAML path, or 'default' (packaged)
     tail_config: default
-    # output controller; config: control.controller of the tail; one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'off'
+    # output controller; config: control.controller of the tail. May be set while the node runs: a design from the cache, crossfaded in over switch_ramp_periods samples; one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'off'
     controller: config
+    # a controller changed at run time is crossfaded in over this many samples (both run, their states see the voltage commanded); 0: at once; 0 <= value <= 100000
+    switch_ramp_periods: 50
+    # configure and activate (lifecycle) as the node starts; false: wait in 'unconfigured' for a manager's change_state requests
+    autostart: true
     # start with control on (else zero voltages until switched)
     enabled: false
     # switch control on at the first sample stamped at or after this plant time (deterministic in lockstep); -1: only through the service; -1 <= value (s)

@@ -90,12 +90,31 @@ def design_evaluation(config: TailConfig) -> SampledEvaluation:
     return SampledEvaluation(s.dt, s.delay_samples, config.control.sensor_noise)
 
 
+def design_key(config: TailConfig, problem: ControlProblem, name: str) -> str:
+    """The cache key of the tuned design ``name`` of ``config`` on ``problem``'s plant."""
+    s = config.simulation
+    return section_hash(
+        config,
+        DESIGN_SECTIONS,
+        f"{DESIGN_SCHEMA}|{UPSTREAM_SCHEMAS}|{name}|{problem.plant.n_modes}|{s.rate_hz!r}|"
+        f"{s.delay_samples}|{__version__}",
+    )
+
+
+def design_ready(config: TailConfig, problem: ControlProblem, name: str) -> bool:
+    """Whether :func:`tuned_controller` gives ``name`` without tuning it (cached, or nothing to
+    tune): what a running controller node may switch to."""
+    if not controller_kind(name).weighted:
+        return True
+    return cache.stored("design", design_key(config, problem, name))
+
+
 def tuned_controller(
     config: TailConfig, problem: ControlProblem, name: str | None = None
 ) -> Tuned:
     """The configured controller, tuned to the voltage limit on the sampled loop that runs
     (:func:`design_evaluation`; cached by the defining sections, the rate and the delay)."""
-    c, s = config.control, config.simulation
+    c = config.control
     name = name or c.controller
     evaluate = design_evaluation(config)
     off = design(problem.plant, "off", 1.0)
@@ -103,12 +122,7 @@ def tuned_controller(
         ctrl = design(problem.plant, name, 1.0)
         st, rms_open = evaluate(problem.plant, ctrl), evaluate(problem.plant, off).rms_A
         return Tuned(ctrl, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
-    key = section_hash(
-        config,
-        DESIGN_SECTIONS,
-        f"{DESIGN_SCHEMA}|{UPSTREAM_SCHEMAS}|{name}|{problem.plant.n_modes}|{s.rate_hz!r}|"
-        f"{s.delay_samples}|{__version__}",
-    )
+    key = design_key(config, problem, name)
 
     def build() -> Tuned:
         rms_open = evaluate(problem.plant, off).rms_A

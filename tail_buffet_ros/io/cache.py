@@ -62,6 +62,12 @@ def cache_path(kind: str, key: str) -> Path | None:
     return None if root is None else root / kind / f"{key}.npz"
 
 
+def stored(kind: str, key: str) -> bool:
+    """Whether the entry ``kind``/``key`` is in the cache (False when caching is off)."""
+    path = cache_path(kind, key)
+    return path is not None and path.is_file()
+
+
 def load(kind: str, key: str) -> dict[str, np.ndarray] | None:
     """Arrays of a cached entry, or None if absent or unreadable (then it is rebuilt)."""
     import numpy as np

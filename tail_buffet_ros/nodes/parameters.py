@@ -148,8 +148,21 @@ class ControllerParameters(LoopParameters):
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
     controller: str = param(
         "config",
-        "output controller; config: control.controller of the tail",
+        "output controller; config: control.controller of the tail. May be set while the "
+        "node runs: a design from the cache, crossfaded in over switch_ramp_periods samples",
         choices=("config", *OUTPUT_CONTROLLER_NAMES),
+    )
+    switch_ramp_periods: int = param(
+        50,
+        "a controller changed at run time is crossfaded in over this many samples (both run, "
+        "their states see the voltage commanded); 0: at once",
+        lo=0,
+        hi=100_000,
+    )
+    autostart: bool = param(
+        True,
+        "configure and activate (lifecycle) as the node starts; false: wait in 'unconfigured' "
+        "for a manager's change_state requests",
     )
     enabled: bool = param(False, "start with control on (else zero voltages until switched)")
     enable_at_s: float = param(
@@ -258,8 +271,22 @@ def declare(node: Any, cls: type) -> Any:
             f"parameter {node.get_name()}.use_sim_time = True is invalid; allowed: false (the "
             "nodes keep steady and wall-clock time; the plant publishes /clock for others)"
         )
+    return validated(cls, values, node.get_name())
+
+
+def declared_values(node: Any, cls: type) -> dict[str, Any]:
+    """The node's current values of the fields of ``cls`` (declared by :func:`declare`)."""
+    values = {}
+    for f in dataclasses.fields(cls):
+        value = node.get_parameter(f.name).value
+        values[f.name] = () if value is None and isinstance(f.default, tuple) else value
+    return values
+
+
+def validated(cls: type, values: dict[str, Any], node_name: str) -> Any:
+    """``cls`` of ``values``; :class:`ParameterError` naming the parameter and its range."""
     try:
-        return build(cls, values, node.get_name())
+        return build(cls, values, node_name)
     except ConfigError as err:
         raise ParameterError(str(err).replace("config: ", "parameter ", 1)) from err
 
@@ -275,7 +302,8 @@ HEADER = """\
 #   plant_node --ros-args --params-file config/nodes.yaml -p mode:=realtime   (pip install)
 # A value outside its range stops the node with an error naming it (exit code 2).
 # Topics (remappable with -r): /tail/sensors, /tail/voltage_cmd, /tail/monitor, /clock,
-# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller.
+# /diagnostics; service /tail/control_enable (std_srvs/SetBool) of the controller, a managed
+# (lifecycle) node: /tail/controller_node/change_state, get_state, transition_event.
 # Written by `python -m tail_buffet_ros.nodes.parameters > config/nodes.yaml`; a test keeps it so.
 """
 

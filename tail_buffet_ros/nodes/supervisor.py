@@ -1,11 +1,13 @@
 """The launch-free orchestration of a SIL run: the three nodes as subprocesses, one supervisor.
 
-Start order: recorder, controller (until its diagnostics report the recorder on its commands),
-plant (which waits for the controller's and the recorder's subscriptions, then hands sample 0
-over by re-sending it until it is answered). The supervisor is a small rclpy
-node in this process: it follows ``/clock``, switches control on through the controller's
+Start order: recorder, controller (a managed node started unconfigured: the supervisor, a small
+rclpy node in this process, configures and activates it through its lifecycle services, then
+waits until its diagnostics report the recorder on its commands), plant (which waits for the
+controller's and the recorder's subscriptions, then hands sample 0 over by re-sending it until it
+is answered). The supervisor follows ``/clock``, switches control on through the controller's
 ``SetBool`` service at the open-loop time, and waits for the plant to finish its duration. Then
-the recorder is stopped first (SIGINT: it finalises the MCAP), then the controller. A node that
+the recorder is stopped first (SIGINT: it finalises the MCAP), then the controller is
+deactivated and shut down (it exits by itself; SIGINT if it does not). A node that
 dies early stops the run with its exit code and the end of its log; a recorder that failed to
 write (disk full) with its own one-line reason instead (from its log, else from its ERROR on
 ``/diagnostics``: its log may be on the full disk too).
@@ -32,6 +34,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from ..exceptions import SilError  # noqa: E402
@@ -100,7 +104,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
         + common
         + cpus("controller_node")
         + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
-        + ["-p", f"control_callers:=[{SUPERVISOR}]"]
+        + ["-p", f"control_callers:=[{SUPERVISOR}]", "-p", "autostart:=false"]
         # Lockstep switches at a sample (deterministic); realtime through the service.
         + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else []),
         "plant_node": ns
@@ -134,6 +138,9 @@ class _Supervisor(Node):
         )
         self.enable = self.create_client(
             SetBool, interface.resolved(interface.CONTROL_ENABLE, namespace)
+        )
+        self.lifecycle = self.create_client(
+            ChangeState, interface.resolved(f"{interface.CONTROLLER_NODE}/change_state", namespace)
         )
         self.command_subscribers = 0
         self.recorder_error: str | None = None  # the recorder's ERROR status message
@@ -218,6 +225,8 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         arguments = node_arguments(plan)
         for name in ("recorder_node", "controller_node"):
             procs[name] = _start(name, arguments[name], logs, env)
+        for transition in ("configure", "activate"):
+            _transition(sup, executor, transition, procs, logs)
         _await_recorder_on_commands(sup, procs, logs, start + wall_limit_s)
         procs["plant_node"] = _start("plant_node", arguments["plant_node"], logs, env)
         log.info(
@@ -233,7 +242,13 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         if code != 0:
             raise SilError(f"plant_node exited with code {code}:\n{_tail(logs, 'plant_node')}")
     finally:
-        codes = {name: _stop(procs[name]) for name in NODES if name in procs}
+        codes = (
+            {"recorder_node": _stop(procs["recorder_node"])} if "recorder_node" in procs else {}
+        )
+        if "controller_node" in procs:
+            codes["controller_node"] = _stop_controller(sup, executor, procs, logs)
+        if "plant_node" in procs:
+            codes["plant_node"] = _stop(procs["plant_node"])
         failure = None
         if codes.get("recorder_node") not in (0, None):  # e.g. its file could not be finalised
             failure = _failed(sup, logs, "recorder_node", codes["recorder_node"], "ended")
@@ -293,6 +308,62 @@ def _await_recorder_on_commands(sup: _Supervisor, procs: dict, logs: Path, deadl
             raise SilError("the recorder never subscribed to the controller's commands")
         time.sleep(0.05)
         runtime.drain(sup.diag_sub)
+
+
+#: The lifecycle transitions the supervisor drives, by label.
+TRANSITIONS = {
+    "configure": Transition.TRANSITION_CONFIGURE,
+    "activate": Transition.TRANSITION_ACTIVATE,
+    "deactivate": Transition.TRANSITION_DEACTIVATE,
+    "shutdown": Transition.TRANSITION_INACTIVE_SHUTDOWN,
+}
+#: Longest wait for a transition (configure loads the design from the cache).
+TRANSITION_WAIT_S = 60.0
+
+
+def _transition(sup: _Supervisor, executor, label: str, procs: dict, logs: Path) -> None:
+    """Ask the controller for lifecycle transition ``label``; SilError if it is refused, it
+    takes too long or the controller ends."""
+    deadline = time.monotonic() + TRANSITION_WAIT_S
+    while not sup.lifecycle.wait_for_service(timeout_sec=0.1):
+        proc = procs["controller_node"]
+        if proc.poll() is not None:
+            raise _failed(sup, logs, "controller_node", proc.returncode)
+        if time.monotonic() > deadline:
+            raise SilError(f"controller_node offers no {sup.lifecycle.srv_name} service")
+    future = sup.lifecycle.call_async(
+        ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
+    )
+    while not future.done() and time.monotonic() < deadline:
+        executor.spin_until_future_complete(future, timeout_sec=0.1)
+        if procs["controller_node"].poll() is not None and not future.done():
+            raise _failed(sup, logs, "controller_node", procs["controller_node"].returncode)
+    if not future.done() or not future.result().success:
+        raise SilError(
+            f"controller_node refused the lifecycle transition {label}:\n"
+            f"{_tail(logs, 'controller_node')}"
+        )
+    log.info(
+        "sil: controller_node %s",
+        {"configure": "configured", "activate": "active"}.get(label, label),
+    )
+
+
+def _stop_controller(sup: _Supervisor, executor, procs: dict, logs: Path) -> int:
+    """Deactivate (zero voltages) and shut the controller down: it exits by itself; SIGINT
+    (then SIGKILL) where it does not."""
+    proc = procs["controller_node"]
+    if proc.poll() is None:
+        try:
+            for label in ("deactivate", "shutdown"):
+                _transition(sup, executor, label, procs, logs)
+            proc.wait(STOP_WAIT_S)
+        except (SilError, subprocess.TimeoutExpired) as err:
+            log.warning(
+                "sil: controller_node did not shut down by its lifecycle (%s)",
+                str(err).splitlines()[0],
+            )
+    return _stop(proc)
 
 
 def _switch_on(sup: _Supervisor, executor) -> float:

@@ -242,19 +242,80 @@ class ControllerStepper:
     def command(self, y: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray, bool]:
         """(V_k, limited?) answering measurement y_k, the output scaled by ``scale`` (a ramp)
         before the limiter; the state update sees V_k."""
-        nc = self.dctrl.Ad.shape[0]
-        z = self._z
-        z[nc:] = y
-        raw = self._output @ z
+        raw = self.raw(y)
         wanted = raw * scale if scale != 1.0 else raw
         V = self.limiter.apply(wanted)
         limited = bool((V != wanted).any())
-        if nc:
-            update = self._update @ z
-            if limited or scale != 1.0:
-                update += self.dctrl.Hd @ (V - raw)
-            z[:nc] = update
+        self.update(V, raw, limited or scale != 1.0)
         return V, limited
+
+    def raw(self, y: np.ndarray) -> np.ndarray:
+        """raw_k = C_d x_c,k + D_d y_k (y_k kept for :meth:`update`)."""
+        z = self._z
+        z[self.dctrl.Ad.shape[0] :] = y
+        return self._output @ z
+
+    def update(self, V: np.ndarray, raw: np.ndarray, differs: bool = True) -> None:
+        """x_c,k+1 from the voltage V_k commanded (``differs``: V_k may differ from raw_k)."""
+        nc = self.dctrl.Ad.shape[0]
+        if nc:
+            update = self._update @ self._z
+            if differs:
+                update += self.dctrl.Hd @ (V - raw)
+            self._z[:nc] = update
+
+
+class SwitchingController:
+    """The controller of a loop that can be changed while it runs, without a bump (bumpless
+    transfer): from the sample after :meth:`switch`, the running and the new controller both
+    answer the same measurements for ``ramp`` samples and the command is their crossfade,
+    V_k = limit((1 - a_j) raw_old + a_j raw_new) with a_j = j / (ramp + 1) on the j-th; then the
+    new one runs alone. Both states are updated with the V_k commanded (their anti-windup terms,
+    as in :class:`ControllerStepper`), so the new controller's estimator follows the loop from
+    its first sample and neither winds up. ``ramp`` = 0: the new controller at once.
+    One limiter for the whole stream: the rating and slew rate hold across the switch."""
+
+    def __init__(self, dctrl: DiscreteController, limiter: VoltageLimiter, ramp: int) -> None:
+        if ramp < 0:
+            raise ValueError(f"ramp = {ramp}; allowed: >= 0 samples")
+        self.limiter, self.ramp = limiter, ramp
+        self.active = ControllerStepper(dctrl, limiter)
+        self.incoming: ControllerStepper | None = None
+        self._j = 0
+
+    @property
+    def dctrl(self) -> DiscreteController:
+        """The controller the loop ends up with (the new one during a crossfade)."""
+        return (self.incoming or self.active).dctrl
+
+    @property
+    def switching(self) -> bool:
+        return self.incoming is not None
+
+    def switch(self, dctrl: DiscreteController) -> None:
+        """Change to ``dctrl`` (from rest) over the next ``ramp`` commands."""
+        self.incoming, self._j = ControllerStepper(dctrl, self.limiter), 0
+        if self.ramp == 0:
+            self.active, self.incoming = self.incoming, None
+
+    def restart(self) -> None:
+        """The controller (the new one, a crossfade cut short) from rest."""
+        self.active, self.incoming = ControllerStepper(self.dctrl, self.limiter), None
+
+    def command(self, y: np.ndarray, scale: float = 1.0) -> tuple[np.ndarray, bool]:
+        """(V_k, limited?) as :meth:`ControllerStepper.command`, crossfaded while switching."""
+        if self.incoming is None:
+            return self.active.command(y, scale)
+        self._j += 1
+        a = self._j / (self.ramp + 1)
+        old, new = self.active.raw(y), self.incoming.raw(y)
+        wanted = ((1.0 - a) * old + a * new) * scale
+        V = self.limiter.apply(wanted)
+        self.active.update(V, old)
+        self.incoming.update(V, new)
+        if self._j >= self.ramp:
+            self.active, self.incoming = self.incoming, None
+        return V, bool((V != wanted).any())
 
 
 def simulate(

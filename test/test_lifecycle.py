@@ -1,0 +1,156 @@
+"""The controller as a managed (lifecycle) node and its run-time controller switch, driven from
+another process through the standard lifecycle and parameter services (``lifecycle_probe.py``),
+on private loopback domains."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_helpers import ros_env, run_script, start_node, stop
+
+from tail_buffet_ros.analysis.replay import read_recording
+from tail_buffet_ros.config.tail import load_config
+from tail_buffet_ros.simulation.integrate import PlantStepper, SwitchingController, white_noise
+from tail_buffet_ros.simulation.sampled_tail import (
+    sampled_controller,
+    sampled_plant,
+    voltage_limiter,
+)
+
+pytestmark = pytest.mark.slow
+PROBE = Path(__file__).with_name("lifecycle_probe.py")
+RAMP = 50  # the controller node's switch_ramp_periods default
+
+
+@pytest.fixture(scope="module")
+def designs():
+    """The default tail's sampled plant and the designs a test switches between, cached for
+    the node processes (a switch takes only cached designs)."""
+    cfg = load_config(None)
+    problem, dplant = sampled_plant(cfg)
+    ctrl = {n: sampled_controller(cfg, n, problem=problem)[1] for n in ("dlqg", "lqg", "off")}
+    return cfg, dplant, ctrl
+
+
+def test_every_lifecycle_transition_through_the_services(tmp_path, designs):
+    """unconfigured (an early activate refused, as the standard's result: success false) ->
+    configure: inactive, no command -> activate: commands -> deactivate: the last command is
+    zero, then none -> cleanup -> shutdown: the process ends by itself with code 0; every
+    transition on ~/transition_event; a parameter change the node cannot take is refused with
+    its reason."""
+    env = ros_env()
+    logs = {n: tmp_path / f"{n}.log" for n in ("plant", "controller")}
+    controller = start_node(
+        "controller_node", {"autostart": False, "enabled": True}, env, logs["controller"]
+    )
+    plant = start_node("plant_node", {"mode": "realtime", "duration_s": 60.0}, env, logs["plant"])
+    try:
+        out = run_script(PROBE, env, "sequence", "/tail", timeout=120)
+        assert controller.wait(20) == 0, logs["controller"].read_text()[-2000:]
+    finally:
+        stop(plant)
+        stop(controller)
+    assert out["states"] == [
+        "unconfigured",
+        "unconfigured",  # the early activate changed nothing
+        "inactive",
+        "active",
+        "inactive",
+        "unconfigured",
+    ]
+    assert out["activate_unconfigured"] is False
+    assert all(out[k] for k in ("configure", "activate", "deactivate", "cleanup", "shutdown"))
+    windows = out["windows"]
+    assert windows["inactive"] == 0 and windows["deactivated"] == 0
+    assert windows["active"] > 50  # answering the realtime plant's samples
+    assert out["last_command_after_deactivate"] == [0.0] * 9
+    assert out["events"] == [
+        ["unconfigured", "configuring"],
+        ["configuring", "inactive"],
+        ["inactive", "activating"],
+        ["activating", "active"],
+        ["active", "deactivating"],
+        ["deactivating", "inactive"],
+        ["inactive", "cleaningup"],
+        ["cleaningup", "unconfigured"],
+        ["unconfigured", "shuttingdown"],
+        ["shuttingdown", "finalized"],
+    ]
+    unknown, fixed = out["unknown_controller"], out["fixed_parameter"]
+    assert not unknown["successful"] and "'dlqg'" in unknown["reason"]  # the allowed ones
+    assert not fixed["successful"] and "watchdog_periods: read at configure" in fixed["reason"]
+    assert "transition activate refused in state unconfigured" in logs["controller"].read_text()
+
+
+def _switches(log_text: str) -> list[tuple[str, float]]:
+    """(new controller, plant time) of every run-time switch the controller logged."""
+    found = re.findall(r"controller \w+ -> (\w+) at plant time ([0-9.e+-]+) s", log_text)
+    return [(name, float(t)) for name, t in found]
+
+
+def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, designs):
+    """A lockstep run that starts on dlqg and is switched to lqg, then off, by setting the
+    ``controller`` parameter while it runs: the recording equals the offline loop (the same
+    plant and SwitchingController, switched at the samples the node reports) to 1e-9, and the
+    largest sample-to-sample voltage change across each switch is within the largest of the
+    steady closed loop before it, where an instant switch would jump further."""
+    cfg, dplant, ctrl = designs
+    env = ros_env()
+    cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
+    cmd += ["--json", "-q", "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "2"]
+    cmd += ["--controller", "dlqg"]
+    sil = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        answers = run_script(PROBE, env, "switch", "/tail", "0.8:lqg", "1.4:off", timeout=180)
+        stdout, stderr = sil.communicate(timeout=300)
+    finally:
+        if sil.poll() is None:
+            sil.kill()
+    assert sil.returncode == 0, stderr[-3000:]
+    assert all(a["successful"] for a in answers["answers"]), answers
+    summary = json.loads(stdout)
+    assert summary["lost_commands"] == 0 and summary["n_samples"] == 2000
+    switches = _switches((tmp_path / "logs" / "controller_node.log").read_text())
+    assert [n for n, _ in switches] == ["lqg", "off"]
+    rate = cfg.simulation.rate_hz
+    k_switch = [int(round(t * rate)) for _, t in switches]
+    assert 800 <= k_switch[0] < 1000 and 1400 <= k_switch[1] < 1600
+
+    m = read_recording(tmp_path / "sil.mcap").monitor
+    n = len(m.t)
+    xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
+
+    def offline(ramp: int) -> np.ndarray:
+        plant = PlantStepper(dplant, cfg.control.voltage_limit)
+        loop = SwitchingController(ctrl["dlqg"], voltage_limiter(cfg), ramp)
+        held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
+        plan = dict(zip(k_switch, (ctrl["lqg"], ctrl["off"])))
+        for k in range(n):
+            y, z[k] = plant.outputs()
+            if k in plan:
+                loop.switch(plan[k])
+            command = loop.command(y)[0]
+            V[k], _ = plant.advance(held, xi[k])  # the one-sample delay
+            held = command
+        return z, V
+
+    z, V = offline(RAMP)
+    assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z))
+    assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V))
+    assert not np.any(V[k_switch[1] + RAMP + 2 :])  # off: zero after its crossfade
+
+    def step(v: np.ndarray, k0: int, k1: int) -> float:
+        return float(np.max(np.abs(np.diff(v[k0:k1], axis=0))))
+
+    steady = step(m.V, k_switch[0] - 400, k_switch[0] + 1)  # dlqg's own sample-to-sample change
+    _, V_instant = offline(0)
+    for k in k_switch:
+        across = step(m.V, k, k + RAMP + 3)  # applied one sample after the command
+        assert across <= steady, (k, across, steady)
+    assert step(V_instant, k_switch[0], k_switch[0] + 3) > steady  # what the crossfade avoids

@@ -24,6 +24,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <!-- scikit-fem, panelaero, python-control, slycot, mcap and mcap-ros2-support have no rosdep
        keys: they install from requirements.txt (pip). -->
 

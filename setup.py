@@ -14,7 +14,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.json")),
         (f"share/{PACKAGE}/config/studies", glob("config/studies/*.yaml")),
     ],
     install_requires=[
@@ -29,6 +29,7 @@ setup(
         "PyYAML",
         "dask",
         "distributed",
+        "foxglove-sdk",
         "setuptools",
     ],
     python_requires=">=3.10",
@@ -43,6 +44,7 @@ setup(
             "plant_node = tail_buffet_ros.nodes.plant_node:main",
             "controller_node = tail_buffet_ros.nodes.controller_node:main",
             "recorder_node = tail_buffet_ros.nodes.recorder_node:main",
+            "foxglove_node = tail_buffet_ros.nodes.foxglove_node:main",
         ],
     },
 )

@@ -113,3 +113,10 @@ recorder_node:
     chunk_period_s: 0.1
     # fsync the file at most this often (what power loss can lose on top); 0: never; 0 <= value <= 3600 (s)
     fsync_period_s: 1.0
+
+foxglove_node:
+  ros__parameters:
+    # TCP port of the Foxglove WebSocket server; 0: any free one (logged); 0 <= value <= 65535
+    port: 8765
+    # address the server listens on; 127.0.0.1: this machine only (0.0.0.0 exposes the suite's data to the network)
+    host: 127.0.0.1

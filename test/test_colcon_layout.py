@@ -27,6 +27,7 @@ EXECUTABLES = {
     "plant_node": "tail_buffet_ros.nodes.plant_node:main",
     "controller_node": "tail_buffet_ros.nodes.controller_node:main",
     "recorder_node": "tail_buffet_ros.nodes.recorder_node:main",
+    "foxglove_node": "tail_buffet_ros.nodes.foxglove_node:main",
 }
 
 pytestmark = pytest.mark.skipif(

@@ -11,6 +11,9 @@ from tail_buffet_ros.control_design.synthesis import (
     static_controller,
 )
 from tail_buffet_ros.simulation.integrate import (
+    ControllerStepper,
+    DiscreteController,
+    SwitchingController,
     VoltageLimiter,
     discrete_loop,
     discretize_controller,
@@ -144,3 +147,67 @@ def test_sensor_noise_in_the_sampled_loop_is_the_scalar_analytic_one():
     res = simulate(dp, discretize_controller(ctrl, dt), white_noise(4, 200_000, dp.L.shape[1]))
     assert np.std(res.V[1000:, 0]) == pytest.approx(np.sqrt(var_u), rel=0.02)
     assert np.std(res.y[1000:, 0] - res.z_A[1000:]) == pytest.approx(np.sqrt(s2), rel=0.02)
+
+
+def _static(D: np.ndarray) -> DiscreteController:
+    """A static output feedback V = D y as a sampled controller (no state)."""
+    return DiscreteController(
+        Ad=np.zeros((0, 0)),
+        Bd=np.zeros((0, D.shape[1])),
+        Cd=np.zeros((D.shape[0], 0)),
+        Dd=D,
+        Hd=np.zeros((0, D.shape[0])),
+    )
+
+
+def test_switch_crossfades_linearly_between_two_static_gains():
+    """V_k = ((1 - j/(R+1)) D1 + j/(R+1) D2) y_k on the j-th sample after the switch, D2 y_k
+    from the R-th on: the blend written out for two gains."""
+    rng = np.random.default_rng(3)
+    D1, D2 = rng.standard_normal((2, 3)), rng.standard_normal((2, 3))
+    ramp = 4
+    loop = SwitchingController(_static(D1), VoltageLimiter(), ramp)
+    ys = rng.standard_normal((12, 3))
+    out = []
+    for k, y in enumerate(ys):
+        if k == 3:
+            loop.switch(_static(D2))
+        out.append(loop.command(y)[0])
+    for k, (y, V) in enumerate(zip(ys, out)):
+        j = min(max(k - 2, 0), ramp + 1)  # the 1st sample after the switch is k = 3
+        a = 0.0 if k < 3 else min(j / (ramp + 1), 1.0)
+        np.testing.assert_allclose(V, ((1 - a) * D1 + a * D2) @ y, rtol=1e-13, atol=1e-13)
+    assert not loop.switching
+
+
+def test_instant_switch_is_the_new_controller_from_rest(problem):
+    """ramp 0: from the switch on, the commands of a fresh stepper of the new controller (a
+    dynamic one: its state from rest)."""
+    p = problem.plant
+    dt = 1e-3
+    old = discretize_controller(design(p, "sof", RHO), dt)
+    new = discretize_controller(design(p, "lqg", RHO), dt)
+    assert new.Ad.shape[0] > 0
+    ys = np.random.default_rng(5).standard_normal((40, old.Dd.shape[1]))
+    loop = SwitchingController(old, VoltageLimiter(), 0)
+    for y in ys[:10]:
+        loop.command(y)
+    loop.switch(new)
+    fresh = ControllerStepper(new)
+    for y in ys[10:]:
+        np.testing.assert_allclose(loop.command(y)[0], fresh.command(y)[0], rtol=1e-12)
+
+
+def test_the_rating_holds_across_a_switch():
+    """One limiter for the stream: a switch from a gain at the voltage limit to its opposite
+    slews at the rate limit (a second limiter for the new controller would jump)."""
+    D = np.full((1, 1), 1000.0)
+    limiter = VoltageLimiter(100.0, 2000.0, 1e-3)  # 2 V per sample
+    loop = SwitchingController(_static(D), limiter, 0)
+    y = np.ones(1)
+    V = [loop.command(y)[0][0] for _ in range(60)]
+    loop.switch(_static(-D))
+    V += [loop.command(y)[0][0] for _ in range(120)]
+    steps = np.abs(np.diff(V))
+    assert max(np.abs(V)) <= 100.0 and steps.max() <= 2.0 + 1e-12
+    assert V[-1] == -100.0  # got there, at the slew rate

@@ -32,6 +32,8 @@ DEFAULT_PRIORITY = 50
 #: The plant's final poll before each tick (us). Off: on two cores 200 us of polling cost the
 #: plant 0.14 ms of CPU per sample and more late ticks (bench/loop_latency.py).
 DEFAULT_SPIN_US = 0.0
+#: Foxglove's default WebSocket port (what its app proposes for a new connection).
+FOXGLOVE_PORT = 8765
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +64,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=namespace_argument,
         default=interface.NAMESPACE,
         help=f"ROS namespace of the three nodes (default: {interface.NAMESPACE})",
+    )
+    parser.add_argument(
+        "--foxglove",
+        type=_port,
+        nargs="?",
+        const=FOXGLOVE_PORT,
+        default=None,
+        metavar="PORT",
+        help="serve the run live to Foxglove over its WebSocket protocol on 127.0.0.1:PORT "
+        f"(default port {FOXGLOVE_PORT}; 0: any free one); layout config/foxglove_layout.json",
     )
     parser.add_argument(
         "--sched-priority",
@@ -103,6 +115,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             metavar="LIST",
             help=f"CPUs the {node} runs on, e.g. 1 or 0,1 (default: any)",
         )
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r}; allowed: a TCP port 0 to 65535")
+    return port
 
 
 def _cpu_list(text: str) -> tuple[int, ...]:
@@ -220,6 +242,7 @@ def _plan(args: argparse.Namespace, controller: str):
         tick_spin_s=1e-6 * args.tick_spin_us,
         cpus={"plant_node": args.plant_cpus, "controller_node": args.controller_cpus},
         namespace=args.namespace,
+        foxglove_port=args.foxglove,
         metadata={
             "namespace": args.namespace,
             "rate_hz": str(cfg.simulation.rate_hz),

@@ -461,7 +461,7 @@ class ControllerNode(LifecycleNode):
             ready = [n for n in OUTPUT_CONTROLLER_NAMES if design_ready(self.cfg, self.problem, n)]
             return (
                 f"controller {name!r} has no cached design for this tail (tune it first: "
-                f"tail-buffet control --controller {name}); cached: {', '.join(ready)}"
+                f"tail-buffet design --controller {name}); cached: {', '.join(ready)}"
             )
 
         def load() -> None:

@@ -237,6 +237,20 @@ class RecorderParameters:
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class FoxgloveParameters:
+    """Parameters of ``foxglove_node``."""
+
+    port: int = param(
+        8765, "TCP port of the Foxglove WebSocket server; 0: any free one (logged)", lo=0, hi=65535
+    )
+    host: str = param(
+        "127.0.0.1",
+        "address the server listens on; 127.0.0.1: this machine only (0.0.0.0 exposes the "
+        "suite's data to the network)",
+    )
+
+
 def describe(cls: type) -> list[tuple[str, Any, str]]:
     """(name, default, 'description; allowed range') of every parameter of ``cls``."""
     out = []
@@ -295,6 +309,7 @@ NODES = {
     "plant_node": PlantParameters,
     "controller_node": ControllerParameters,
     "recorder_node": RecorderParameters,
+    "foxglove_node": FoxgloveParameters,
 }
 HEADER = """\
 # Parameters of the tail_buffet_ros nodes, with their defaults and allowed ranges.

@@ -44,7 +44,7 @@ from . import runtime  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-NODES = ("recorder_node", "controller_node", "plant_node")
+NODES = ("recorder_node", "controller_node", "plant_node", "foxglove_node")
 SUPERVISOR = "/sil_supervisor"
 STOP_WAIT_S = 20.0
 
@@ -69,6 +69,7 @@ class SilPlan:
     tick_spin_s: float = 0.0  # the plant's
     cpus: dict[str, tuple[int, ...]] = field(default_factory=dict)  # node name -> CPUs
     namespace: str = interface.NAMESPACE  # of the three nodes (the topics and the switch)
+    foxglove_port: int | None = None  # the live view's port (foxglove_node); None: none
 
     @property
     def duration_s(self) -> float:
@@ -99,6 +100,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
     meta = meta.replace("'", "''")
     ns = ["-r", f"__ns:={plan.namespace}"]
     return {
+        "foxglove_node": ns + ["-p", f"port:={plan.foxglove_port or 0}"],
         "recorder_node": ns + ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"],
         "controller_node": ns
         + common
@@ -227,6 +229,9 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
             procs[name] = _start(name, arguments[name], logs, env)
         for transition in ("configure", "activate"):
             _transition(sup, executor, transition, procs, logs)
+        if plan.foxglove_port is not None:
+            procs["foxglove_node"] = _start("foxglove_node", arguments["foxglove_node"], logs, env)
+            _await_live_view(procs["foxglove_node"], logs, start + wall_limit_s)
         _await_recorder_on_commands(sup, procs, logs, start + wall_limit_s)
         procs["plant_node"] = _start("plant_node", arguments["plant_node"], logs, env)
         log.info(
@@ -247,8 +252,9 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         )
         if "controller_node" in procs:
             codes["controller_node"] = _stop_controller(sup, executor, procs, logs)
-        if "plant_node" in procs:
-            codes["plant_node"] = _stop(procs["plant_node"])
+        for name in ("plant_node", "foxglove_node"):
+            if name in procs:
+                codes[name] = _stop(procs[name])
         failure = None
         if codes.get("recorder_node") not in (0, None):  # e.g. its file could not be finalised
             failure = _failed(sup, logs, "recorder_node", codes["recorder_node"], "ended")
@@ -294,6 +300,23 @@ def _follow(
             log.info("sil: plant time %.1f / %g s", max(sup.sim_time, 0), plan.duration_s)
             next_report += max(plan.duration_s / 10, 1.0)
     return switched_at
+
+
+def _await_live_view(proc: subprocess.Popen, logs: Path, deadline: float) -> None:
+    """Until the live view's server is up (its log names the address, logged here too)."""
+    log_path = logs / "foxglove_node.log"
+    while True:
+        text = log_path.read_text(errors="replace") if log_path.exists() else ""
+        found = [line for line in text.splitlines() if "live view on ws://" in line]
+        if found:
+            url = found[0].split("live view on ", 1)[1].split()[0]
+            log.info("sil: live view on %s (Foxglove: open connection, Foxglove WebSocket)", url)
+            return
+        if proc.poll() is not None:
+            raise SilError(f"foxglove_node exited with code {proc.returncode}:\n{text[-2000:]}")
+        if time.monotonic() > deadline:
+            raise SilError("the live view did not start")
+        time.sleep(0.05)
 
 
 def _await_recorder_on_commands(sup: _Supervisor, procs: dict, logs: Path, deadline: float):

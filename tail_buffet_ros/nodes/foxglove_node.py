@@ -1,0 +1,147 @@
+"""``foxglove_node``: the suite's topics, live, in Foxglove (a ``foxglove_bridge`` for this suite).
+
+A WebSocket server of the Foxglove SDK (``foxglove-sdk``) on ``host:port`` (loopback by default)
+advertises one channel per topic of the suite (``interface.TOPICS``, resolved in the node's
+namespace), ROS 2 CDR messages with their ``ros2msg`` schemas, and forwards the bytes as they
+arrive (raw subscriptions, nothing decoded or re-encoded). Best-effort subscriptions: a slow
+viewer loses messages, the loop never waits for it. One derived JSON channel,
+``<namespace>/loop_latency``, carries the plant's measured round trip (p50, p99, max, in ms, from
+its ``/diagnostics``) and the controller's compute time, so a layout can plot them.
+
+Foxglove (or Lichtblick): *Open connection*, *Foxglove WebSocket*, ``ws://127.0.0.1:8765``; the
+layout ``config/foxglove_layout.json`` plots the sensor velocities, z_A, the nine voltages and
+the latency. The server speaks the ``foxglove.sdk.v1`` subprotocol, the SDK's name of the
+Foxglove WebSocket protocol (``foxglove.websocket.v1`` of older bridges, the same messages).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .ros_env import prepare_environment
+
+prepare_environment()  # before any ROS import
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+
+from .. import interface  # noqa: E402
+from ..io.mcap_log import message_definition  # noqa: E402
+from . import runtime  # noqa: E402
+from .parameters import FoxgloveParameters, ParameterError, declare  # noqa: E402
+
+#: What a viewer takes: the latest messages, never a retransmission the loop would wait for.
+VIEW_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+LATENCY_TOPIC = "loop_latency"
+#: (diagnostics key of a node, field of the latency channel): seconds there, ms here.
+LATENCY_FIELDS = {
+    ("plant_node", "round_trip_p50_s"): "round_trip_p50_ms",
+    ("plant_node", "round_trip_p99_s"): "round_trip_p99_ms",
+    ("plant_node", "round_trip_max_s"): "round_trip_max_ms",
+    ("controller_node", "compute_p50_s"): "compute_p50_ms",
+    ("controller_node", "compute_p99_s"): "compute_p99_ms",
+}
+LATENCY_SCHEMA = {
+    "type": "object",
+    "properties": {name: {"type": "number"} for name in LATENCY_FIELDS.values()},
+}
+
+
+class FoxgloveNode(Node):
+    """Raw subscriptions to the suite's topics, forwarded to a Foxglove WebSocket server."""
+
+    def __init__(self) -> None:
+        import foxglove
+
+        super().__init__("foxglove_node", namespace=interface.NAMESPACE)
+        self.done = Future()  # never completes: serves until stopped
+        p = self.params = declare(self, FoxgloveParameters)
+        try:
+            self.server = foxglove.start_server(name="tail_buffet_ros", host=p.host, port=p.port)
+        except Exception as err:  # the SDK's own error types: the port taken, a bad host
+            raise ParameterError(
+                f"parameter foxglove_node.port = {p.port} (host {p.host!r}) is invalid; allowed: "
+                f"a free port on this machine ({err})"
+            ) from err
+        self.forwarded: dict[str, int] = {}
+        subs = []
+        for topic in interface.TOPICS:
+            name = self.resolve_topic_name(topic.name)
+            channel = foxglove.Channel(
+                name,
+                schema=foxglove.Schema(
+                    name=topic.type,
+                    encoding="ros2msg",
+                    data=message_definition(topic.type).encode(),
+                ),
+                message_encoding="cdr",
+            )
+            subs.append(
+                self.create_subscription(
+                    runtime.message_type(topic),
+                    topic.name,
+                    self._forwarder(name, channel, topic is interface.DIAGNOSTICS),
+                    VIEW_QOS,
+                    raw=True,
+                )
+            )
+            self.forwarded[name] = 0
+        self.latency = foxglove.Channel(
+            self.resolve_topic_name(LATENCY_TOPIC), schema=LATENCY_SCHEMA, message_encoding="json"
+        )
+        self.latest: dict[str, float] = {}
+        self.waiter = runtime.Waiter(self, subs)
+        self.url = f"ws://{p.host}:{self.server.port}"
+        self.get_logger().info(
+            f"live view on {self.url} (Foxglove: open connection, Foxglove WebSocket; layout "
+            "config/foxglove_layout.json)"
+        )
+
+    def _forwarder(self, name: str, channel, diagnostics: bool):
+        def forward(data: bytes) -> None:
+            channel.log(data, log_time=time.time_ns())
+            self.forwarded[name] += 1
+            if diagnostics:
+                self._latency(data)
+
+        return forward
+
+    def _latency(self, data: bytes) -> None:
+        """The latency channel from a /diagnostics message of the plant or the controller."""
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        found = {}
+        for status in deserialize_message(data, DiagnosticArray).status:
+            for kv in status.values:
+                field = LATENCY_FIELDS.get((status.name, kv.key))
+                if field is not None:
+                    try:
+                        found[field] = 1e3 * float(kv.value)
+                    except ValueError:
+                        continue
+        self.latest.update({k: v for k, v in found.items() if v == v})  # NaN: none yet
+        if found and self.latest:
+            self.latency.log(dict(self.latest), log_time=time.time_ns())
+
+    def poll(self) -> float:
+        self.waiter.wait(0.05)
+        return 0.0
+
+    def close(self) -> None:
+        self.server.stop()
+        self.get_logger().info(
+            "forwarded " + ", ".join(f"{n}: {c}" for n, c in self.forwarded.items())
+        )
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``foxglove_node``."""
+    return runtime.run("foxglove_node", FoxgloveNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -33,6 +33,8 @@ plant_node:
     mode: lockstep
     # buffet noise seed; -1: simulation.seed of the tail; -1 <= value
     seed: -1
+    # twin tails: the seed of this fin's own noise, its buffet mixed with the stream of seed (shared by the fins) at the tail's simulation.fin_coherence; -1: one tail; -1 <= value
+    fin_seed: -1
     # simulated seconds before the node stops; 0: run until stopped; 0 <= value (s)
     duration_s: 0.0
     # lockstep: longest wait for a command before going on with the held one; 0.001 <= value <= 60 (s)

@@ -177,3 +177,6 @@ simulation:
   settle_s: 2.0              # start-up transient left out of the statistics
   seed: 1
   delay_samples: 1           # one-sample computation delay, as in the ROS loop
+  # Twin tails (tail-buffet sil --tails left,right): the coherence of the two fins' buffet
+  # loads, at every frequency; 0: independent, 1: the same load (one vortex on both fins).
+  fin_coherence: 0.0

@@ -13,6 +13,7 @@ from tail_buffet_ros.control_design.synthesis import (
 from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
     DiscreteController,
+    FinNoise,
     SwitchingController,
     VoltageLimiter,
     discrete_loop,
@@ -211,3 +212,38 @@ def test_the_rating_holds_across_a_switch():
     steps = np.abs(np.diff(V))
     assert max(np.abs(V)) <= 100.0 and steps.max() <= 2.0 + 1e-12
     assert V[-1] == -100.0  # got there, at the slew rate
+
+
+def _fin_responses(problem, coherence: float, n: int, dt: float = 2e-3):
+    """Open-loop z_A of two identical fins driven by FinNoise streams of one run."""
+    p = problem.plant
+    off = design(p, "off", 1.0)
+    dp = discretize_plant(p, off, dt, sensor_noise=1e-6)
+    dc = discretize_controller(off, dt)
+    assert dp.n_sensor_noise > 0  # the fins' own sensor noise is part of xi
+    fins = [FinNoise(11, 12 + i, dp.L.shape[1], dp.n_sensor_noise, coherence) for i in (0, 1)]
+    xi = [np.array([f.draw().copy() for _ in range(n)]) for f in fins]
+    return dp, xi, [simulate(dp, dc, x).z_A for x in xi]
+
+
+@pytest.mark.parametrize("coherence", [0.0, 0.25, 1.0])
+def test_twin_fins_buffet_coherence_is_the_configured_one(problem, coherence):
+    """Two identical fins whose buffet noises are correlated by rho = sqrt(c): their open-loop
+    responses have correlation coefficient rho and, by an independent route, magnitude-squared
+    coherence c across the band of the first modes (scipy.signal.coherence); the sensor noise
+    stays each fin's own."""
+    import scipy.signal
+
+    n, dt = 60_000, 2e-3
+    dp, xi, (za, zb) = _fin_responses(problem, coherence, n, dt)
+    nb = dp.L.shape[1] - dp.n_sensor_noise
+    assert not np.any(xi[0][:, nb:] == xi[1][:, nb:])  # own sensor noise, whatever c
+    if coherence == 1.0:
+        np.testing.assert_array_equal(xi[0][:, :nb], xi[1][:, :nb])
+    settled = slice(1000, None)
+    r = np.corrcoef(za[settled], zb[settled])[0, 1]
+    assert r == pytest.approx(np.sqrt(coherence), abs=0.05)
+    f, coh = scipy.signal.coherence(za[settled], zb[settled], fs=1 / dt, nperseg=2048)
+    _, g = scipy.signal.welch(za[settled], fs=1 / dt, nperseg=2048)
+    band = g > 0.01 * g.max()  # where the response has its energy
+    assert np.median(coh[band]) == pytest.approx(coherence, abs=0.08)

@@ -403,3 +403,56 @@ def test_a_namespace_moves_the_whole_suite(tmp_path, models):
     assert (
         out.returncode != 0 and "/tail/monitor" in out.stderr and "/left/fin/monitor" in out.stderr
     )
+
+
+def test_twin_tails_run_both_fins_with_the_configured_noise(tmp_path, models):
+    """``sil --tails left,right`` with simulation.fin_coherence 0.5: one recording with both
+    fins' topics (and the second plant's clock in its namespace), every sample answered on each
+    fin, each fin's recording equal to its offline loop driven by its FinNoise stream (the
+    shared buffet stream of the seed, its own of seed + 1 + index), and the reported open-loop
+    correlation of their responses the one of those offline loops."""
+    from tail_buffet_ros.simulation.integrate import FinNoise
+
+    cfg, dplant, dctrl = models
+    text = (Path(__file__).resolve().parents[1] / "config" / "tail_buffet.yaml").read_text()
+    assert "  fin_coherence: 0.0\n" in text
+    config = tmp_path / "twin.yaml"
+    config.write_text(text.replace("  fin_coherence: 0.0\n", "  fin_coherence: 0.5\n"))
+    open_s, closed_s = 3.2, 0.3
+    s = _sil(
+        tmp_path / "out",
+        ros_env(),
+        *("--config", str(config), "--mode", "lockstep", "--tails", "left,right"),
+        *("--open-loop-s", str(open_s), "--closed-loop-s", str(closed_s)),
+    )
+    rate = cfg.simulation.rate_hz
+    n, k_on = int(round((open_s + closed_s) * rate)), int(round(open_s * rate))
+    with open(tmp_path / "out" / "sil.mcap", "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    for fin in ("left", "right"):
+        assert {f"/{fin}/{t}" for t in ("sensors", "voltage_cmd", "monitor")} <= topics
+        assert s["fins"][fin]["n_samples"] == n and s["fins"][fin]["lost_commands"] == 0
+    assert {"/clock", "/right/clock", "/diagnostics"} <= topics
+    z_fins = {}
+    for index, fin in enumerate(("left", "right")):
+        m = read_recording(tmp_path / "out" / "sil.mcap", f"/{fin}").monitor
+        seed = cfg.simulation.seed
+        noise = FinNoise(seed, seed + 1 + index, dplant.L.shape[1], dplant.n_sensor_noise, 0.5)
+        plant = PlantStepper(dplant, cfg.control.voltage_limit)
+        ctrl = ControllerStepper(dctrl, voltage_limiter(cfg))
+        held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
+        for k in range(n):
+            y, z[k] = plant.outputs()
+            command = ctrl.command(y)[0] if k >= k_on else np.zeros_like(held)
+            V[k], _ = plant.advance(held, noise.draw())
+            held = command
+        assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z)), fin
+        assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V)), fin
+        z_fins[fin] = z
+    # The open segment of the analysis: from the settling time to the first applied voltage.
+    switch = int(round(s["fins"]["left"]["switch_time_s"] * rate))
+    assert switch == k_on + 1  # the command answering sample k_on is applied over the next
+    settled = slice(int(round(cfg.simulation.settle_s * rate)), switch)
+    r = np.corrcoef(z_fins["left"][settled], z_fins["right"][settled])[0, 1]
+    assert s["inter_fin"]["open_loop_correlation"] == pytest.approx(r, abs=1e-9)
+    assert 0.2 < r < 0.95  # correlated, not the same load

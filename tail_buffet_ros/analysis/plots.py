@@ -432,6 +432,29 @@ def plot_latency_histogram(path: Path, latencies_s: np.ndarray, p50: float, p99:
     return _save(fig, path)
 
 
+def plot_inter_fin(path: Path, fins: dict[str, tuple[np.ndarray, np.ndarray]], pair: dict) -> Path:
+    """Twin tails: each fin's z_A over plant time, and the open-loop cross-correlation of the
+    two (``replay.inter_fin``) against the lag."""
+    plt = _pyplot()
+    fig, (ax, ax_r) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [2.2, 1]})
+    for name, (t, z) in fins.items():
+        ax.plot(t, 1e3 * z, lw=0.5, label=name)
+    ax.set_xlabel("plant time (s)")
+    ax.set_ylabel("z_A (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    if pair["lags_s"]:
+        ax_r.plot(1e3 * np.asarray(pair["lags_s"]), pair["cross_correlation"], color="C2")
+        ax_r.axvline(0, color="grey", lw=0.6)
+        r0 = pair["open_loop_correlation"]
+        ax_r.set_title(f"open loop: r(0) = {r0:.3f}", fontsize=9)
+    ax_r.set_xlabel("lag (ms)")
+    ax_r.set_ylabel("cross-correlation of z_A")
+    ax_r.set_ylim(-1.05, 1.05)
+    ax_r.grid(alpha=0.3)
+    return _save(fig, path)
+
+
 def plot_layouts(
     path: Path,
     outline: np.ndarray,

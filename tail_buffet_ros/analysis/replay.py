@@ -37,7 +37,7 @@ from ..metrics import peak_reduction_pct, reduction
 
 log = logging.getLogger(__name__)
 
-PLANT_NODE = interface.PLANT_NODE
+PLANT_NODE, RECORDER_NODE = interface.PLANT_NODE, interface.RECORDER_NODE
 METADATA_NAME = "tail_buffet_ros"
 
 #: Shortest segment (s) whose rms is reported; a shorter one says more about its transient.
@@ -177,7 +177,7 @@ class _Collector:
     """Accumulates the decoded content of one pass over the records."""
 
     def __init__(self, path: Path, namespace: str) -> None:
-        self.path = path
+        self.path, self.namespace = path, namespace
         self.topic = {  # the suite's recorded topics in the run's namespace
             t.name: t.resolved(namespace)
             for t in (
@@ -247,7 +247,14 @@ class _Collector:
         self.stamps["commands"].append((checked_stamp(msg, "effort"), log_time))
 
     def _on_diagnostics(self, msg: Any, log_time: int) -> None:
-        self.statuses.extend((log_time, st) for st in msg.status)
+        self.statuses.extend((log_time, st) for st in msg.status if self._ours(st))
+
+    def _ours(self, st: Any) -> bool:
+        """A status of this run's tail: its hardware is the namespace (a node's status names
+        the node's namespace: twin tails share /diagnostics), or names none (older recordings),
+        or it is the recorder's (one for every tail)."""
+        hw = st.hardware_id
+        return hw == self.namespace or not hw.startswith("/") or st.name == RECORDER_NODE
 
     def last_statuses(self) -> dict[str, Any]:
         """Each node's last status up to the plant's final one: what a node reports after the
@@ -541,3 +548,48 @@ def analyze(rec: Recording, settle_s: float, switch_s: float | None = None) -> A
         "metadata": rec.metadata,
     }
     return Analysis(summary, m, switch, float(settle_s), lat, psd, f1)
+
+
+#: Lags (s) of the inter-fin cross-correlation function.
+MAX_LAG_S = 0.2
+
+
+def inter_fin(a: Analysis, b: Analysis) -> dict[str, Any]:
+    """How two fins' responses at their monitor points go together (twin tails): over the
+    samples both recorded (same plant stamps), the correlation coefficient of z in the open
+    and the closed segment of ``a`` (same settle time), and the open segment's normalised
+    cross-correlation r(lag) = E[z_a(t) z_b(t + lag)] / (sigma_a sigma_b) for |lag| <= 0.2 s
+    (its largest value and lag: a vortex reaching one fin first shows as a lag)."""
+    common, ia, ib = np.intersect1d(a.monitor.stamps_ns, b.monitor.stamps_ns, return_indices=True)
+    t, za, zb = common * 1e-9, a.monitor.z[ia], b.monitor.z[ib]
+    open_mask, closed_mask = segments(t, a.switch_s, a.settle_s)
+
+    def corr(mask) -> float | None:
+        if mask is None or mask.sum() < 3 or not (np.std(za[mask]) and np.std(zb[mask])):
+            return None
+        return float(np.corrcoef(za[mask], zb[mask])[0, 1])
+
+    out: dict[str, Any] = {
+        "common_samples": int(common.size),
+        "open_loop_correlation": corr(open_mask),
+        "closed_loop_correlation": corr(closed_mask),
+        "lags_s": [],
+        "cross_correlation": [],
+    }
+    x, y = za[open_mask], zb[open_mask]
+    if x.size >= 3 and np.std(x) and np.std(y):
+        rate = a.summary["rate_hz"]
+        n_lag = min(int(MAX_LAG_S * rate), x.size - 1)
+        x, y = (x - x.mean()) / x.std(), (y - y.mean()) / y.std()
+        full = scipy.signal.correlate(y, x, mode="full", method="fft") / x.size
+        mid = x.size - 1
+        r = full[mid - n_lag : mid + n_lag + 1]
+        lags = np.arange(-n_lag, n_lag + 1) / rate
+        k = int(np.argmax(r))
+        out.update(
+            lags_s=[float(v) for v in lags],
+            cross_correlation=[float(v) for v in r],
+            peak_cross_correlation=float(r[k]),
+            peak_lag_s=float(lags[k]),
+        )
+    return out

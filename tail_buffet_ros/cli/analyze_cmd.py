@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
-from .arguments import namespace_argument
+from .arguments import namespace_argument, tails_argument
 from .. import interface
 
 if TYPE_CHECKING:
@@ -38,6 +38,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=interface.NAMESPACE,
         help=f"ROS namespace the suite ran in (default: {interface.NAMESPACE})",
     )
+    parser.add_argument(
+        "--tails",
+        type=tails_argument,
+        default=(),
+        metavar="A,B",
+        help="a twin-tail run (sil --tails): each fin in /<name>, and how their responses "
+        "correlate",
+    )
 
 
 def run_analyze(args: argparse.Namespace) -> dict[str, Any]:
@@ -45,11 +53,40 @@ def run_analyze(args: argparse.Namespace) -> dict[str, Any]:
     from ..analysis.replay import analyze, read_recording
 
     settle = args.settle if args.settle is not None else args.tail.simulation.settle_s
+    if args.tails:
+        return analyze_tails(args.mcap, args.tails, settle, args.switch_time, args.out)
     result = analyze(read_recording(args.mcap, args.namespace), settle, args.switch_time)
     summary = result.summary
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
+    return summary
+
+
+def analyze_tails(
+    mcap: Path, tails: tuple[str, ...], settle: float, switch: float | None, out: Path | None
+) -> dict[str, Any]:
+    """A twin-tail recording: each fin's analysis (``fins``; plots in ``out``/<fin>) and how
+    the first two fins' responses correlate (``inter_fin``, ``inter_fin.png``)."""
+    from ..analysis.plots import plot_inter_fin
+    from ..analysis.replay import analyze, inter_fin, read_recording
+
+    results = {n: analyze(read_recording(mcap, f"/{n}"), settle, switch) for n in tails}
+    first, second = (results[n] for n in tails[:2])
+    pair = inter_fin(first, second)
+    summary: dict[str, Any] = {
+        "tails": list(tails),
+        "fins": {n: r.summary for n, r in results.items()},
+        "inter_fin": {k: v for k, v in pair.items() if k not in ("lags_s", "cross_correlation")},
+    }
+    if out is not None:
+        artifacts = []
+        for name, result in results.items():
+            (out / name).mkdir(parents=True, exist_ok=True)
+            artifacts += replay_plots(out / name, result)
+        histories = {n: (r.monitor.t, r.monitor.z) for n, r in results.items()}
+        artifacts.append(plot_inter_fin(out / "inter_fin.png", histories, pair))
+        summary["artifacts"] = [str(p) for p in artifacts]
     return summary
 
 

@@ -13,3 +13,22 @@ def namespace_argument(text: str) -> str:
         return interface.checked_namespace(text)
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def tails_argument(text: str) -> tuple[str, ...]:
+    """``--tails left,right``: two or more distinct fin names, each a ROS name (its namespace
+    is /<name>)."""
+    names = tuple(n.strip() for n in text.split(","))
+    try:
+        for name in names:
+            interface.checked_namespace(f"/{name}")
+            if "/" in name:
+                raise ValueError(name)
+    except ValueError:
+        names = ()
+    if len(names) < 2 or len(set(names)) < len(names):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}; allowed: two or more distinct fin names of letters, digits and '_', "
+            "separated by commas, e.g. left,right"
+        )
+    return names

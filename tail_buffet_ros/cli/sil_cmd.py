@@ -22,7 +22,7 @@ from ..exceptions import SilError
 from ..config.tail import default_config_path
 from ..nodes.ros_env import fifo_permitted, random_domain_id
 from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
-from .arguments import namespace_argument
+from .arguments import namespace_argument, tails_argument
 from .. import interface
 
 log = logging.getLogger(__name__)
@@ -64,6 +64,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=namespace_argument,
         default=interface.NAMESPACE,
         help=f"ROS namespace of the three nodes (default: {interface.NAMESPACE})",
+    )
+    parser.add_argument(
+        "--tails",
+        type=tails_argument,
+        default=(),
+        metavar="A,B",
+        help="twin tails: a plant and a controller per fin, in /<name> (e.g. left,right), their "
+        "buffet loads of coherence simulation.fin_coherence, one recorder",
     )
     parser.add_argument(
         "--foxglove",
@@ -162,6 +170,13 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--sched-priority = {args.sched_priority}; allowed: 0 to 99")
     if not 0 <= args.tick_spin_us <= 10_000:
         raise ValueError(f"--tick-spin-us = {args.tick_spin_us:g}; allowed: 0 to 10000")
+    if args.tails and args.namespace != interface.NAMESPACE:
+        raise ValueError("--tails puts each fin in /<name>; leave out --namespace")
+    if args.tails and args.foxglove is not None:
+        raise ValueError(
+            "--foxglove serves one tail; with --tails, start foxglove_node in a fin's namespace "
+            "(foxglove_node --ros-args -r __ns:=/left)"
+        )
 
 
 def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
@@ -191,13 +206,23 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
             run = run_sil(plan, wall_limit)
         finally:
             signal.signal(signal.SIGTERM, previous)
-    result = analyze(read_recording(plan.mcap, plan.namespace), cfg.simulation.settle_s)
     planned = int(round(plan.duration_s * cfg.simulation.rate_hz))
-    if result.summary["n_samples"] < planned:  # e.g. the plant was stopped from outside
-        raise SilError(
-            f"the recording has {result.summary['n_samples']} of the {planned} planned samples "
-            f"({plan.mcap}); see {run['logs']}"
-        )
+    design = {
+        "design_rms_open": tuned.rms_open,
+        "design_rms_closed": tuned.stats.rms_A,
+        "design_reduction_pct": 100 * tuned.reduction,
+    }
+    if plan.tails:
+        from .analyze_cmd import analyze_tails
+
+        summary = analyze_tails(plan.mcap, plan.tails, cfg.simulation.settle_s, None, args.out)
+        for name, fin in summary["fins"].items():
+            _check_samples(fin["n_samples"], planned, f"/{name}: ", plan.mcap, run["logs"])
+        summary = {"mode": args.mode, "controller": controller, **design, **run, **summary}
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        return summary
+    result = analyze(read_recording(plan.mcap, plan.namespace), cfg.simulation.settle_s)
+    _check_samples(result.summary["n_samples"], planned, "", plan.mcap, run["logs"])
     summary: dict[str, Any] = {
         "mode": args.mode,
         "controller": controller,
@@ -205,15 +230,20 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
         "real_time": plan.metadata["real_time"],
         # What the design stage predicts (the sampled loop's Lyapunov statistics), for
         # comparison with the record.
-        "design_rms_open": tuned.rms_open,
-        "design_rms_closed": tuned.stats.rms_A,
-        "design_reduction_pct": 100 * tuned.reduction,
+        **design,
         **run,
         **result.summary,
     }
     summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _check_samples(n: int, planned: int, fin: str, mcap: Path, logs: str) -> None:
+    if n < planned:  # e.g. the plant was stopped from outside
+        raise SilError(
+            f"the recording has {fin}{n} of the {planned} planned samples ({mcap}); see {logs}"
+        )
 
 
 def _plan(args: argparse.Namespace, controller: str):
@@ -243,8 +273,11 @@ def _plan(args: argparse.Namespace, controller: str):
         cpus={"plant_node": args.plant_cpus, "controller_node": args.controller_cpus},
         namespace=args.namespace,
         foxglove_port=args.foxglove,
+        tails=args.tails,
         metadata={
             "namespace": args.namespace,
+            "tails": ",".join(args.tails),
+            "fin_coherence": str(cfg.simulation.fin_coherence),
             "rate_hz": str(cfg.simulation.rate_hz),
             "settle_s": str(cfg.simulation.settle_s),
             "controller": controller,

@@ -425,6 +425,8 @@ class Simulation:
     settle_s: float = spec(2.0, lo=0, unit="s")
     seed: int = spec(1, lo=0)
     delay_samples: int = spec(1, lo=0, hi=1)
+    #: Twin tails (``sil --tails``): coherence of the two fins' buffet loads (0: independent).
+    fin_coherence: float = spec(0.0, lo=0, hi=1)
 
 
 @dataclass(frozen=True)

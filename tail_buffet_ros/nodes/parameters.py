@@ -87,6 +87,12 @@ class PlantParameters(LoopParameters):
         choices=("lockstep", "realtime"),
     )
     seed: int = param(-1, "buffet noise seed; -1: simulation.seed of the tail", lo=-1)
+    fin_seed: int = param(
+        -1,
+        "twin tails: the seed of this fin's own noise, its buffet mixed with the stream of seed "
+        "(shared by the fins) at the tail's simulation.fin_coherence; -1: one tail",
+        lo=-1,
+    )
     duration_s: float = param(
         0.0, "simulated seconds before the node stops; 0: run until stopped", lo=0.0, unit="s"
     )

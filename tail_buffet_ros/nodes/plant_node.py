@@ -37,7 +37,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
 from ..config.tail import load_config  # noqa: E402
-from ..simulation.integrate import NoiseStream, PlantStepper  # noqa: E402
+from ..simulation.integrate import FinNoise, NoiseStream, PlantStepper  # noqa: E402
 from ..simulation.sampled_tail import sampled_plant  # noqa: E402
 from .. import interface  # noqa: E402
 from . import message_auth, runtime  # noqa: E402
@@ -95,7 +95,13 @@ class PlantNode(Node):
         self.dt, self.rate = dplant.dt, s.rate_hz
         self.delay = s.delay_samples if p.mode == "lockstep" else 1
         self.seed = s.seed if p.seed < 0 else p.seed
-        self.noise = NoiseStream(self.seed, dplant.L.shape[1])
+        dim = dplant.L.shape[1]
+        if p.fin_seed < 0:
+            self.noise = NoiseStream(self.seed, dim)
+        else:  # one fin of twin tails (FinNoise)
+            self.noise = FinNoise(
+                self.seed, p.fin_seed, dim, dplant.n_sensor_noise, s.fin_coherence
+            )
         self.stepper = PlantStepper(dplant, cfg.control.voltage_limit)
         self.n_steps = None if p.duration_s == 0 else max(1, int(round(p.duration_s * self.rate)))
         return problem.plant.n_states

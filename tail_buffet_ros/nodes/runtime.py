@@ -354,9 +354,10 @@ class LoopMessages:
 
 
 def status(node: Node, level: int, message: str, values: dict[str, object]) -> DiagnosticArray:
-    """One DiagnosticArray with this node's status and key-values (strings)."""
+    """One DiagnosticArray with this node's status and key-values (strings); its hardware is
+    the node's namespace (which tail's: twin tails share /diagnostics)."""
     st = DiagnosticStatus(
-        level=level, name=node.get_name(), message=message, hardware_id="tail_buffet"
+        level=level, name=node.get_name(), message=message, hardware_id=node.get_namespace()
     )
     st.values = [KeyValue(key=k, value=_text(v)) for k, v in values.items()]
     out = DiagnosticArray(status=[st])

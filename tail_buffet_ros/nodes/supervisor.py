@@ -70,6 +70,7 @@ class SilPlan:
     cpus: dict[str, tuple[int, ...]] = field(default_factory=dict)  # node name -> CPUs
     namespace: str = interface.NAMESPACE  # of the three nodes (the topics and the switch)
     foxglove_port: int | None = None  # the live view's port (foxglove_node); None: none
+    tails: tuple[str, ...] = ()  # twin tails: a plant and a controller in /<name> for each
 
     @property
     def duration_s(self) -> float:
@@ -79,9 +80,35 @@ class SilPlan:
     def mcap(self) -> Path:
         return self.out / "sil.mcap"
 
+    @property
+    def fins(self) -> list[Fin]:
+        """The loops of the run: one in ``namespace``, or one per twin tail in /<name>."""
+        if not self.tails:
+            return [Fin("", self.namespace, 0)]
+        return [Fin(name, f"/{name}", i) for i, name in enumerate(self.tails)]
+
+
+@dataclass(frozen=True)
+class Fin:
+    """One plant and controller pair: its name ("" for a single tail), namespace and index."""
+
+    name: str
+    namespace: str
+    index: int
+
+    def key(self, node: str) -> str:
+        """The process (and log file) name of ``node`` of this fin: ``left_plant_node``."""
+        return f"{self.name}_{node}" if self.name else node
+
+    @property
+    def clock_remap(self) -> list[str]:
+        """Twin tails: the first fin's plant publishes /clock, the others theirs in their
+        namespace (two plant clocks on one topic would interleave)."""
+        return [] if self.index == 0 else ["-r", f"/clock:={self.namespace}/clock"]
+
 
 def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
-    """``--ros-args`` of each node."""
+    """``--ros-args`` of each process (:meth:`Fin.key`: the nodes of each fin)."""
     # The plant and the controller sign their messages with the run's key; only the
     # supervisor may switch control.
     common = ["-p", f"tail_config:={plan.tail_config}"]
@@ -98,38 +125,51 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
     # YAML single-quoted (quotes doubled): a bare JSON object would parse as a mapping.
     meta = json.dumps({**plan.metadata, "mode": plan.mode, "seed": str(plan.seed)})
     meta = meta.replace("'", "''")
-    ns = ["-r", f"__ns:={plan.namespace}"]
-    return {
-        "foxglove_node": ns + ["-p", f"port:={plan.foxglove_port or 0}"],
-        "recorder_node": ns + ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"],
-        "controller_node": ns
-        + common
-        + cpus("controller_node")
-        + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
-        + ["-p", f"control_callers:=[{SUPERVISOR}]", "-p", "autostart:=false"]
-        # Lockstep switches at a sample (deterministic); realtime through the service.
-        + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else []),
-        "plant_node": ns
-        + common
-        + cpus("plant_node")
-        + ["-p", f"tick_spin_s:={plan.tick_spin_s}"]
-        + [
+    fins = plan.fins
+    recorder = ["-p", f"output:={plan.mcap}", "-p", f"metadata:='{meta}'"]
+    if plan.tails:  # one recorder for every fin, in the root namespace
+        topics = [f"{f.namespace}/{t}" for f in fins for t in interface.RECORDED if t[0] != "/"]
+        topics += [t for t in interface.RECORDED if t[0] == "/"]
+        topics += [f"{f.namespace}/clock" for f in fins[1:]]
+        recorder = ["-r", "__ns:=/", *recorder, "-p", f"topics:=[{','.join(topics)}]"]
+    else:
+        recorder = ["-r", f"__ns:={plan.namespace}", *recorder]
+    out = {
+        "foxglove_node": [
+            "-r",
+            f"__ns:={plan.namespace}",
             "-p",
-            f"mode:={plan.mode}",
-            "-p",
-            f"seed:={plan.seed}",
-            "-p",
-            f"duration_s:={plan.duration_s}",
-            "-p",
-            "wait_for_controller:=true",
-            "-p",
-            "wait_for_recorder:=true",
+            f"port:={plan.foxglove_port or 0}",
         ],
+        "recorder_node": recorder,
     }
+    for fin in fins:
+        ns = ["-r", f"__ns:={fin.namespace}"]
+        out[fin.key("controller_node")] = (
+            ns
+            + common
+            + cpus("controller_node")
+            + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
+            + ["-p", f"control_callers:=[{SUPERVISOR}]", "-p", "autostart:=false"]
+            # Lockstep switches at a sample (deterministic); realtime through the service.
+            + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else [])
+        )
+        out[fin.key("plant_node")] = (
+            ns
+            + fin.clock_remap
+            + common
+            + cpus("plant_node")
+            + ["-p", f"tick_spin_s:={plan.tick_spin_s}", "-p", f"mode:={plan.mode}"]
+            + ["-p", f"seed:={plan.seed}", "-p", f"duration_s:={plan.duration_s}"]
+            + ["-p", "wait_for_controller:=true", "-p", "wait_for_recorder:=true"]
+            # Twin tails: each fin's own noise beside the shared buffet stream (FinNoise).
+            + (["-p", f"fin_seed:={plan.seed + 1 + fin.index}"] if plan.tails else [])
+        )
+    return out
 
 
 class _Supervisor(Node):
-    def __init__(self, namespace: str) -> None:
+    def __init__(self, fins: list[Fin]) -> None:
         super().__init__(SUPERVISOR.lstrip("/"))
         self.sim_time = -1.0
         # Depth 1, best effort, taken by polling: only the latest time matters, and 1 kHz of
@@ -138,13 +178,20 @@ class _Supervisor(Node):
         self.clock_sub = self.create_subscription(
             ClockMsg, interface.CLOCK.name, self._on_clock, latest
         )
-        self.enable = self.create_client(
-            SetBool, interface.resolved(interface.CONTROL_ENABLE, namespace)
-        )
-        self.lifecycle = self.create_client(
-            ChangeState, interface.resolved(f"{interface.CONTROLLER_NODE}/change_state", namespace)
-        )
-        self.command_subscribers = 0
+        self.enable = {
+            f.name: self.create_client(
+                SetBool, interface.resolved(interface.CONTROL_ENABLE, f.namespace)
+            )
+            for f in fins
+        }
+        self.lifecycle = {
+            f.name: self.create_client(
+                ChangeState,
+                interface.resolved(f"{interface.CONTROLLER_NODE}/change_state", f.namespace),
+            )
+            for f in fins
+        }
+        self.command_subscribers: dict[str, int] = {}  # by the controller's namespace
         self.recorder_error: str | None = None  # the recorder's ERROR status message
         self.diag_sub = self.create_subscription(
             DiagnosticArray, interface.DIAGNOSTICS.name, self._on_diagnostics, runtime.STATUS_QOS
@@ -152,19 +199,23 @@ class _Supervisor(Node):
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
-            if st.name == "controller_node":
+            if st.name == interface.CONTROLLER_NODE:
                 values = {kv.key: kv.value for kv in st.values}
-                self.command_subscribers = int(values.get("command_subscribers", 0))
-            elif st.name == "recorder_node" and st.level == runtime.ERROR:
+                self.command_subscribers[st.hardware_id] = int(
+                    values.get("command_subscribers", 0)
+                )
+            elif st.name == interface.RECORDER_NODE and st.level == runtime.ERROR:
                 self.recorder_error = st.message
 
     def _on_clock(self, msg: ClockMsg) -> None:
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
 
-def _start(name: str, args: list[str], logs: Path, env: dict) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{name}", "--ros-args", *args]
-    with open(logs / f"{name}.log", "w") as logfile:  # the child keeps its own descriptor
+def _start(key: str, args: list[str], logs: Path, env: dict) -> subprocess.Popen:
+    """Start the node of process ``key`` (``left_plant_node``: ``plant_node``)."""
+    node = next(n for n in NODES if key == n or key.endswith(f"_{n}"))
+    cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{node}", "--ros-args", *args]
+    with open(logs / f"{key}.log", "w") as logfile:  # the child keeps its own descriptor
         return subprocess.Popen(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
 
 
@@ -209,7 +260,7 @@ def _stop(proc: subprocess.Popen) -> int:
 
 
 def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
-    """Run the three nodes for the plan; the run's facts (the analysis comes after)."""
+    """Run the nodes of the plan; the run's facts (the analysis comes after)."""
     plan.out.mkdir(parents=True, exist_ok=True)
     logs = plan.out / "logs"
     logs.mkdir(exist_ok=True)
@@ -217,44 +268,57 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         plan.mcap.unlink()
     env = dict(os.environ)
     procs: dict[str, subprocess.Popen] = {}
+    fins = plan.fins
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    sup = _Supervisor(plan.namespace)
+    sup = _Supervisor(fins)
     executor = runtime.make_executor()  # for the service call only
     executor.add_node(sup)
     start = time.monotonic()
     switched_at = None
     try:
         arguments = node_arguments(plan)
-        for name in ("recorder_node", "controller_node"):
-            procs[name] = _start(name, arguments[name], logs, env)
-        for transition in ("configure", "activate"):
-            _transition(sup, executor, transition, procs, logs)
+        procs["recorder_node"] = _start("recorder_node", arguments["recorder_node"], logs, env)
+        for fin in fins:
+            key = fin.key("controller_node")
+            procs[key] = _start(key, arguments[key], logs, env)
+        for fin in fins:
+            for transition in ("configure", "activate"):
+                _transition(sup, executor, fin, transition, procs, logs)
         if plan.foxglove_port is not None:
             procs["foxglove_node"] = _start("foxglove_node", arguments["foxglove_node"], logs, env)
             _await_live_view(procs["foxglove_node"], logs, start + wall_limit_s)
-        _await_recorder_on_commands(sup, procs, logs, start + wall_limit_s)
-        procs["plant_node"] = _start("plant_node", arguments["plant_node"], logs, env)
+        _await_recorder_on_commands(sup, fins, procs, logs, start + wall_limit_s)
+        for fin in fins:
+            key = fin.key("plant_node")
+            procs[key] = _start(key, arguments[key], logs, env)
         log.info(
-            "sil: %s run, %g s open + %g s closed loop, ROS_DOMAIN_ID %s; logs in %s",
+            "sil: %s run%s, %g s open + %g s closed loop, ROS_DOMAIN_ID %s; logs in %s",
             plan.mode,
+            f" of the tails {', '.join(f.namespace for f in fins)}" if plan.tails else "",
             plan.open_loop_s,
             plan.closed_loop_s,
             env.get("ROS_DOMAIN_ID", "0"),
             logs,
         )
         switched_at = _follow(plan, sup, executor, procs, logs, start, wall_limit_s)
-        code = procs["plant_node"].returncode
-        if code != 0:
-            raise SilError(f"plant_node exited with code {code}:\n{_tail(logs, 'plant_node')}")
+        for fin in fins:
+            key = fin.key("plant_node")
+            if procs[key].returncode != 0:
+                raise SilError(
+                    f"{key} exited with code {procs[key].returncode}:\n{_tail(logs, key)}"
+                )
     finally:
-        codes = (
-            {"recorder_node": _stop(procs["recorder_node"])} if "recorder_node" in procs else {}
-        )
-        if "controller_node" in procs:
-            codes["controller_node"] = _stop_controller(sup, executor, procs, logs)
-        for name in ("plant_node", "foxglove_node"):
-            if name in procs:
-                codes[name] = _stop(procs[name])
+        codes = {}
+        if "recorder_node" in procs:
+            codes["recorder_node"] = _stop(procs["recorder_node"])
+        for fin in fins:
+            if fin.key("controller_node") in procs:
+                codes[fin.key("controller_node")] = _stop_controller(
+                    sup, executor, fin, procs, logs
+                )
+        for key in [f.key("plant_node") for f in fins] + ["foxglove_node"]:
+            if key in procs:
+                codes[key] = _stop(procs[key])
         failure = None
         if codes.get("recorder_node") not in (0, None):  # e.g. its file could not be finalised
             failure = _failed(sup, logs, "recorder_node", codes["recorder_node"], "ended")
@@ -277,14 +341,17 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
 def _follow(
     plan: SilPlan, sup: _Supervisor, executor, procs: dict, logs: Path, start: float, limit: float
 ):
-    """Follow the run to the plant's end: fail on a node that ends or on the wall-time limit,
+    """Follow the run to the plants' end: fail on a node that ends or on the wall-time limit,
     switch control on at the plan's time (realtime), report progress; the plant time of the
     switch request (None: none made)."""
     switched_at, next_report = None, 0.0
-    while procs["plant_node"].poll() is None:
+    fins = plan.fins
+    plants = [procs[f.key("plant_node")] for f in fins]
+    others = ["recorder_node", *(f.key("controller_node") for f in fins)]
+    while any(p.poll() is None for p in plants):
         time.sleep(0.05)
         runtime.drain(sup.clock_sub)
-        for name in ("recorder_node", "controller_node"):
+        for name in others:
             if procs[name].poll() is not None:
                 raise _failed(sup, logs, name, procs[name].returncode)
         if time.monotonic() - start > limit:
@@ -295,7 +362,7 @@ def _follow(
             and plan.open_loop_s > 0
             and sup.sim_time >= plan.open_loop_s
         ):
-            switched_at = _switch_on(sup, executor)
+            switched_at = min(_switch_on(sup, executor, fin) for fin in fins)
         if sup.sim_time >= next_report:
             log.info("sil: plant time %.1f / %g s", max(sup.sim_time, 0), plan.duration_s)
             next_report += max(plan.duration_s / 10, 1.0)
@@ -319,11 +386,13 @@ def _await_live_view(proc: subprocess.Popen, logs: Path, deadline: float) -> Non
         time.sleep(0.05)
 
 
-def _await_recorder_on_commands(sup: _Supervisor, procs: dict, logs: Path, deadline: float):
-    """Wait until the controller's command writer has matched the recorder (its diagnostics
+def _await_recorder_on_commands(
+    sup: _Supervisor, fins: list[Fin], procs: dict, logs: Path, deadline: float
+) -> None:
+    """Wait until every controller's command writer has matched the recorder (its diagnostics
     say so): endpoint discovery here sometimes took seconds, and the plant cannot see that
     connection from its side."""
-    while sup.command_subscribers < 1:
+    while any(sup.command_subscribers.get(f.namespace, 0) < 1 for f in fins):
         for name, proc in procs.items():
             if proc.poll() is not None:
                 raise _failed(sup, logs, name, proc.returncode)
@@ -344,59 +413,54 @@ TRANSITIONS = {
 TRANSITION_WAIT_S = 60.0
 
 
-def _transition(sup: _Supervisor, executor, label: str, procs: dict, logs: Path) -> None:
-    """Ask the controller for lifecycle transition ``label``; SilError if it is refused, it
-    takes too long or the controller ends."""
+def _transition(sup: _Supervisor, executor, fin: Fin, label: str, procs: dict, logs: Path) -> None:
+    """Ask ``fin``'s controller for lifecycle transition ``label``; SilError if it is refused,
+    it takes too long or the controller ends."""
+    key, client = fin.key("controller_node"), sup.lifecycle[fin.name]
+    proc = procs[key]
     deadline = time.monotonic() + TRANSITION_WAIT_S
-    while not sup.lifecycle.wait_for_service(timeout_sec=0.1):
-        proc = procs["controller_node"]
+    while not client.wait_for_service(timeout_sec=0.1):
         if proc.poll() is not None:
-            raise _failed(sup, logs, "controller_node", proc.returncode)
+            raise _failed(sup, logs, key, proc.returncode)
         if time.monotonic() > deadline:
-            raise SilError(f"controller_node offers no {sup.lifecycle.srv_name} service")
-    future = sup.lifecycle.call_async(
-        ChangeState.Request(transition=Transition(id=TRANSITIONS[label]))
-    )
+            raise SilError(f"{key} offers no {client.srv_name} service")
+    future = client.call_async(ChangeState.Request(transition=Transition(id=TRANSITIONS[label])))
     while not future.done() and time.monotonic() < deadline:
         executor.spin_until_future_complete(future, timeout_sec=0.1)
-        if procs["controller_node"].poll() is not None and not future.done():
-            raise _failed(sup, logs, "controller_node", procs["controller_node"].returncode)
+        if proc.poll() is not None and not future.done():
+            raise _failed(sup, logs, key, proc.returncode)
     if not future.done() or not future.result().success:
-        raise SilError(
-            f"controller_node refused the lifecycle transition {label}:\n"
-            f"{_tail(logs, 'controller_node')}"
-        )
-    log.info(
-        "sil: controller_node %s",
-        {"configure": "configured", "activate": "active"}.get(label, label),
-    )
+        raise SilError(f"{key} refused the lifecycle transition {label}:\n{_tail(logs, key)}")
+    done = {"configure": "configured", "activate": "active"}.get(label, label)
+    log.info("sil: %s %s", key, done)
 
 
-def _stop_controller(sup: _Supervisor, executor, procs: dict, logs: Path) -> int:
-    """Deactivate (zero voltages) and shut the controller down: it exits by itself; SIGINT
-    (then SIGKILL) where it does not."""
-    proc = procs["controller_node"]
+def _stop_controller(sup: _Supervisor, executor, fin: Fin, procs: dict, logs: Path) -> int:
+    """Deactivate (zero voltages) and shut ``fin``'s controller down: it exits by itself;
+    SIGINT (then SIGKILL) where it does not."""
+    proc = procs[fin.key("controller_node")]
     if proc.poll() is None:
         try:
             for label in ("deactivate", "shutdown"):
-                _transition(sup, executor, label, procs, logs)
+                _transition(sup, executor, fin, label, procs, logs)
             proc.wait(STOP_WAIT_S)
         except (SilError, subprocess.TimeoutExpired) as err:
             log.warning(
-                "sil: controller_node did not shut down by its lifecycle (%s)",
+                "sil: %s did not shut down by its lifecycle (%s)",
+                fin.key("controller_node"),
                 str(err).splitlines()[0],
             )
     return _stop(proc)
 
 
-def _switch_on(sup: _Supervisor, executor) -> float:
-    """Call SetBool(true); the plant time at the request."""
-    at = sup.sim_time
-    if not sup.enable.wait_for_service(timeout_sec=5.0):
-        raise SilError(f"controller_node offers no {sup.enable.srv_name} service")
-    future = sup.enable.call_async(SetBool.Request(data=True))
+def _switch_on(sup: _Supervisor, executor, fin: Fin) -> float:
+    """Call ``fin``'s SetBool(true); the plant time at the request."""
+    at, client = sup.sim_time, sup.enable[fin.name]
+    if not client.wait_for_service(timeout_sec=5.0):
+        raise SilError(f"{fin.key('controller_node')} offers no {client.srv_name} service")
+    future = client.call_async(SetBool.Request(data=True))
     executor.spin_until_future_complete(future, timeout_sec=5.0)
     if not future.done() or not future.result().success:
-        raise SilError("controller_node did not switch control on")
+        raise SilError(f"{fin.key('controller_node')} did not switch control on")
     log.info("sil: %s at plant time %.3f s", future.result().message, at)
     return at

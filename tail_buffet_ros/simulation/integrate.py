@@ -41,6 +41,8 @@ class DiscretePlant:
     C_meas: np.ndarray
     C_A: np.ndarray
     dt: float
+    #: The last columns of L (of xi_k) that are sensor noise, not buffet.
+    n_sensor_noise: int = 0
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ def discretize_plant(
     """
     Phi, Gamma, L = discretize.plant_dynamics(plant, dt)
     C_meas, C_A = measurement(plant, controller), plant.C_A
+    p = 0
     if sensor_noise > 0 and not controller.full_state:
         n, p = Phi.shape[0], C_meas.shape[0]
         sigma = sensor_noise_std(sensor_noise, dt)
@@ -86,7 +89,9 @@ def discretize_plant(
         L = np.block([[L, np.zeros((n, p))], [np.zeros((p, L.shape[1])), sigma * np.eye(p)]])
         C_meas = np.hstack([C_meas, np.eye(p)])
         C_A = np.hstack([C_A, np.zeros((C_A.shape[0], p))])
-    return DiscretePlant(Phi=Phi, Gamma=Gamma, L=L, C_meas=C_meas, C_A=C_A, dt=dt)
+    return DiscretePlant(
+        Phi=Phi, Gamma=Gamma, L=L, C_meas=C_meas, C_A=C_A, dt=dt, n_sensor_noise=p
+    )
 
 
 def discretize_controller(controller: Controller, dt: float) -> DiscreteController:
@@ -218,6 +223,35 @@ class NoiseStream:
             self._next = 0
         self._next += 1
         return self._rows[self._next - 1]
+
+
+class FinNoise:
+    """The unit increments xi_k of one fin of several buffeted by the same flow (twin tails):
+    the buffet part a s_k + sqrt(1 - a^2) o_k of a stream s shared by every fin (``seed``) and
+    the fin's own stream o (``fin_seed``); the sensor noise (the last ``n_sensor_noise``
+    entries) is the fin's own. Two fins' buffet increments then correlate by rho = a^2, and
+    with a^2 = sqrt(``coherence``) their cross-covariance is rho L L^T (x_k+1 = ... + L xi_k):
+    the continuous buffet noises correlated by rho, so two identical fins' buffet loads have
+    coherence rho^2 = ``coherence`` at every frequency and their open-loop responses the
+    correlation coefficient rho."""
+
+    def __init__(
+        self, seed: int, fin_seed: int, dim: int, n_sensor_noise: int, coherence: float
+    ) -> None:
+        if not 0.0 <= coherence <= 1.0:
+            raise ValueError(f"coherence = {coherence:g}; allowed: 0 to 1")
+        self._shared, self._own = NoiseStream(seed, dim), NoiseStream(fin_seed, dim)
+        self._n_buffet = dim - n_sensor_noise
+        rho = float(np.sqrt(coherence))
+        self._a, self._rest = float(np.sqrt(rho)), float(np.sqrt(1.0 - rho))
+        self._xi = np.empty(dim)
+
+    def draw(self) -> np.ndarray:
+        """xi_k, then xi_k+1 at the next call."""
+        shared, own, nb, xi = self._shared.draw(), self._own.draw(), self._n_buffet, self._xi
+        xi[:nb] = self._a * shared[:nb] + self._rest * own[:nb]
+        xi[nb:] = own[nb:]
+        return xi
 
 
 class ControllerStepper:

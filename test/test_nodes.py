@@ -456,3 +456,35 @@ def test_twin_tails_run_both_fins_with_the_configured_noise(tmp_path, models):
     r = np.corrcoef(z_fins["left"][settled], z_fins["right"][settled])[0, 1]
     assert s["inter_fin"]["open_loop_correlation"] == pytest.approx(r, abs=1e-9)
     assert 0.2 < r < 0.95  # correlated, not the same load
+
+
+def test_a_remapped_topic_carries_the_loop(tmp_path, models):
+    """``--ros-args -r voltage_cmd:=piezo_cmd`` on the three nodes: the commands go over
+    /tail/piezo_cmd (recorded there, none on /tail/voltage_cmd) and the lockstep loop runs
+    whole: every sample answered, no lockstep timeout."""
+    env = ros_env()
+    remap = ("-r", "voltage_cmd:=piezo_cmd")
+    mcap = tmp_path / "remapped.mcap"
+    recorder = start_node("recorder_node", {"output": str(mcap)}, env, tmp_path / "r.log", *remap)
+    ctrl = start_node("controller_node", {"enabled": True}, env, tmp_path / "c.log", *remap)
+    plant_params = {
+        "mode": "lockstep",
+        "duration_s": 0.5,
+        "wait_for_controller": True,
+        "wait_for_recorder": True,
+    }
+    plant = start_node("plant_node", plant_params, env, tmp_path / "p.log", *remap)
+    try:
+        assert plant.wait(120) == 0, (tmp_path / "p.log").read_text()[-2000:]
+    finally:
+        for p in (recorder, ctrl, plant):
+            stop(p)
+    with open(mcap, "rb") as f:
+        summary = make_reader(f).get_summary()
+    counts = {
+        c.topic: summary.statistics.channel_message_counts.get(i, 0)
+        for i, c in summary.channels.items()
+    }
+    assert counts.get("/tail/piezo_cmd", 0) >= 500 and "/tail/voltage_cmd" not in counts
+    plant_status = read_recording(mcap).diagnostics["plant_node"]
+    assert plant_status["commands"] == 500 and plant_status["lockstep_timeouts"] == 0

@@ -120,5 +120,7 @@ foxglove_node:
   ros__parameters:
     # TCP port of the Foxglove WebSocket server; 0: any free one (logged); 0 <= value <= 65535
     port: 8765
+    # namespaces whose suite topics are served (twin tails: [/left, /right]); []: the node's own
+    namespaces: []
     # address the server listens on; 127.0.0.1: this machine only (0.0.0.0 exposes the suite's data to the network)
     host: 127.0.0.1

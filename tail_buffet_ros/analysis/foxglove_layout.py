@@ -12,6 +12,8 @@ a recording has no such topic; ``tail-buffet analyze`` plots its latency.
 
 from __future__ import annotations
 
+from typing import Sequence
+
 from .. import interface
 
 #: Seconds of plant time the plots show, following the newest message.
@@ -19,10 +21,20 @@ WINDOW_S = 5.0
 LATENCY_SERIES = ("round_trip_p50_ms", "round_trip_p99_ms", "compute_p99_ms")
 
 
-def layout(cfg, namespace: str = interface.NAMESPACE):
-    """The layout (``foxglove.layouts.Layout``) of ``cfg``'s channels in ``namespace``."""
+def layout(cfg, namespaces: Sequence[str] = (interface.NAMESPACE,)):
+    """The layout (``foxglove.layouts.Layout``) of ``cfg``'s channels in ``namespaces``: the
+    four plots, in a tab per namespace when there are several (twin tails)."""
     import foxglove.layouts as fl
 
+    views = [_view(fl, cfg, ns) for ns in namespaces]
+    if len(views) == 1:
+        return fl.Layout(content=views[0])
+    tabs = [fl.TabItem(title=ns, content=v) for ns, v in zip(namespaces, views)]
+    return fl.Layout(content=fl.TabContainer(tabs=tabs))
+
+
+def _view(fl, cfg, namespace: str):
+    """The four plots of one tail in ``namespace``."""
     ch = interface.channels(cfg)
 
     def topic(t: interface.Topic | str) -> str:
@@ -70,22 +82,20 @@ def layout(cfg, namespace: str = interface.NAMESPACE):
             direction="column", items=[fl.SplitItem(content=p) for p in panels]
         )
 
-    return fl.Layout(
-        content=fl.SplitContainer(
-            direction="row",
-            items=[
-                fl.SplitItem(content=column(sensors, displacement)),
-                fl.SplitItem(content=column(voltages, latency)),
-            ],
-        )
+    return fl.SplitContainer(
+        direction="row",
+        items=[
+            fl.SplitItem(content=column(sensors, displacement)),
+            fl.SplitItem(content=column(voltages, latency)),
+        ],
     )
 
 
-def layout_json(cfg, namespace: str = interface.NAMESPACE) -> str:
+def layout_json(cfg, namespaces: Sequence[str] = (interface.NAMESPACE,)) -> str:
     """The layout as the JSON a Foxglove user imports (*Layouts*, *Import from file*)."""
     import json
 
-    return json.dumps(json.loads(layout(cfg, namespace).to_json()), indent=2) + "\n"
+    return json.dumps(json.loads(layout(cfg, namespaces).to_json()), indent=2) + "\n"
 
 
 if __name__ == "__main__":

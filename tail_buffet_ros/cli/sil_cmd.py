@@ -81,7 +81,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="PORT",
         help="serve the run live to Foxglove over its WebSocket protocol on 127.0.0.1:PORT "
-        f"(default port {FOXGLOVE_PORT}; 0: any free one); layout config/foxglove_layout.json",
+        f"(default port {FOXGLOVE_PORT}; 0: any free one); the run's layout in "
+        "OUT/foxglove_layout.json",
     )
     parser.add_argument(
         "--sched-priority",
@@ -172,11 +173,6 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"--tick-spin-us = {args.tick_spin_us:g}; allowed: 0 to 10000")
     if args.tails and args.namespace != interface.NAMESPACE:
         raise ValueError("--tails puts each fin in /<name>; leave out --namespace")
-    if args.tails and args.foxglove is not None:
-        raise ValueError(
-            "--foxglove serves one tail; with --tails, start foxglove_node in a fin's namespace "
-            "(foxglove_node --ros-args -r __ns:=/left)"
-        )
 
 
 def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
@@ -196,6 +192,13 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     from ..nodes.supervisor import run_sil  # ROS starts here, not at import
 
     plan = _plan(args, controller)
+    if plan.foxglove_port is not None:  # the layout of this run's channels and namespaces
+        from ..analysis.foxglove_layout import layout_json
+
+        layout = args.out / "foxglove_layout.json"
+        args.out.mkdir(parents=True, exist_ok=True)
+        layout.write_text(layout_json(cfg, [f.namespace for f in plan.fins]))
+        log.info("sil: Foxglove layout of this run: %s", layout)
     wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * plan.duration_s
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
     # A fresh key per run, in a folder only this user can enter, gone with the run: no other
@@ -275,7 +278,7 @@ def _plan(args: argparse.Namespace, controller: str):
         foxglove_port=args.foxglove,
         tails=args.tails,
         metadata={
-            "namespace": args.namespace,
+            "namespace": ",".join(f"/{t}" for t in args.tails) or args.namespace,
             "tails": ",".join(args.tails),
             "fin_coherence": str(cfg.simulation.fin_coherence),
             "rate_hz": str(cfg.simulation.rate_hz),

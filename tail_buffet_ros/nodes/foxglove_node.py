@@ -2,11 +2,12 @@
 
 A WebSocket server of the Foxglove SDK (``foxglove-sdk``) on ``host:port`` (loopback by default)
 advertises one channel per topic of the suite (``interface.TOPICS``, resolved in the node's
-namespace), ROS 2 CDR messages with their ``ros2msg`` schemas, and forwards the bytes as they
-arrive (raw subscriptions, nothing decoded or re-encoded). Best-effort subscriptions: a slow
-viewer loses messages, the loop never waits for it. One derived JSON channel,
-``<namespace>/loop_latency``, carries the plant's measured round trip (p50, p99, max, in ms, from
-its ``/diagnostics``) and the controller's compute time, so a layout can plot them.
+namespace, or in each of ``namespaces``: twin tails), ROS 2 CDR messages with their ``ros2msg``
+schemas, and forwards the bytes as they arrive (raw subscriptions, nothing decoded or
+re-encoded). Best-effort subscriptions: a slow viewer loses messages, the loop never waits for
+it. One derived JSON channel per namespace, ``<namespace>/loop_latency``, carries the plant's
+measured round trip (p50, p99, max, in ms, from its ``/diagnostics``) and the controller's
+compute time, so a layout can plot them.
 
 Foxglove (or Lichtblick): *Open connection*, *Foxglove WebSocket*, ``ws://127.0.0.1:8765``; the
 layout ``config/foxglove_layout.json`` plots the sensor velocities, z_A, the nine voltages and
@@ -60,6 +61,14 @@ class FoxgloveNode(Node):
         super().__init__("foxglove_node", namespace=interface.NAMESPACE)
         self.done = Future()  # never completes: serves until stopped
         p = self.params = declare(self, FoxgloveParameters)
+        for ns in p.namespaces:
+            try:
+                interface.checked_namespace(ns)
+            except ValueError as err:
+                raise ParameterError(
+                    f"parameter foxglove_node.namespaces = {list(p.namespaces)} is invalid; "
+                    f"allowed: {err}"
+                ) from err
         try:
             self.server = foxglove.start_server(name="tail_buffet_ros", host=p.host, port=p.port)
         except Exception as err:  # the SDK's own error types: the port taken, a bad host
@@ -67,10 +76,14 @@ class FoxgloveNode(Node):
                 f"parameter foxglove_node.port = {p.port} (host {p.host!r}) is invalid; allowed: "
                 f"a free port on this machine ({err})"
             ) from err
+        self.namespaces = list(p.namespaces) or [self.get_namespace()]
+        names = {}  # absolute topic name -> the interface's topic
+        for ns in self.namespaces:
+            for topic in interface.TOPICS:
+                names.setdefault(self._resolved(topic.name, ns), topic)
         self.forwarded: dict[str, int] = {}
         subs = []
-        for topic in interface.TOPICS:
-            name = self.resolve_topic_name(topic.name)
+        for name, topic in names.items():
             channel = foxglove.Channel(
                 name,
                 schema=foxglove.Schema(
@@ -83,22 +96,25 @@ class FoxgloveNode(Node):
             subs.append(
                 self.create_subscription(
                     runtime.message_type(topic),
-                    topic.name,
+                    name,
                     self._forwarder(name, channel, topic is interface.DIAGNOSTICS),
                     VIEW_QOS,
                     raw=True,
                 )
             )
             self.forwarded[name] = 0
-        self.latency = foxglove.Channel(
-            self.resolve_topic_name(LATENCY_TOPIC), schema=LATENCY_SCHEMA, message_encoding="json"
-        )
-        self.latest: dict[str, float] = {}
+        self.latency = {
+            ns: foxglove.Channel(
+                self._resolved(LATENCY_TOPIC, ns), schema=LATENCY_SCHEMA, message_encoding="json"
+            )
+            for ns in self.namespaces
+        }
+        self.latest: dict[str, dict[str, float]] = {ns: {} for ns in self.namespaces}
         self.waiter = runtime.Waiter(self, subs)
         self.url = f"ws://{p.host}:{self.server.port}"
         self.get_logger().info(
-            f"live view on {self.url} (Foxglove: open connection, Foxglove WebSocket; layout "
-            "config/foxglove_layout.json)"
+            f"live view on {self.url} of {', '.join(self.namespaces)} (Foxglove: open "
+            "connection, Foxglove WebSocket; the layout config/foxglove_layout.json)"
         )
 
     def _forwarder(self, name: str, channel, diagnostics: bool):
@@ -110,22 +126,35 @@ class FoxgloveNode(Node):
 
         return forward
 
+    def _resolved(self, name: str, namespace: str) -> str:
+        """``name`` in ``namespace`` (remappings applied, as for any subscription of this
+        node when it is its own namespace)."""
+        if namespace == self.get_namespace():
+            return self.resolve_topic_name(name)
+        return interface.resolved(name, namespace)
+
     def _latency(self, data: bytes) -> None:
-        """The latency channel from a /diagnostics message of the plant or the controller."""
+        """The latency channels from a /diagnostics message of a plant or a controller (the
+        status's hardware_id is its namespace)."""
         from diagnostic_msgs.msg import DiagnosticArray
 
-        found = {}
         for status in deserialize_message(data, DiagnosticArray).status:
+            latest = self.latest.get(status.hardware_id)
+            if latest is None:
+                continue
+            found = False
             for kv in status.values:
                 field = LATENCY_FIELDS.get((status.name, kv.key))
                 if field is not None:
                     try:
-                        found[field] = 1e3 * float(kv.value)
+                        value = 1e3 * float(kv.value)
                     except ValueError:
                         continue
-        self.latest.update({k: v for k, v in found.items() if v == v})  # NaN: none yet
-        if found and self.latest:
-            self.latency.log(dict(self.latest), log_time=time.time_ns())
+                    found = True
+                    if value == value:  # NaN: none yet
+                        latest[field] = value
+            if found and latest:
+                self.latency[status.hardware_id].log(dict(latest), log_time=time.time_ns())
 
     def poll(self) -> float:
         self.waiter.wait(0.05)

@@ -250,6 +250,11 @@ class FoxgloveParameters:
     port: int = param(
         8765, "TCP port of the Foxglove WebSocket server; 0: any free one (logged)", lo=0, hi=65535
     )
+    namespaces: tuple[str, ...] = param(
+        (),
+        "namespaces whose suite topics are served (twin tails: [/left, /right]); []: the "
+        "node's own",
+    )
     host: str = param(
         "127.0.0.1",
         "address the server listens on; 127.0.0.1: this machine only (0.0.0.0 exposes the "

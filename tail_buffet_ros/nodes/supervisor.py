@@ -134,15 +134,12 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
         recorder = ["-r", "__ns:=/", *recorder, "-p", f"topics:=[{','.join(topics)}]"]
     else:
         recorder = ["-r", f"__ns:={plan.namespace}", *recorder]
-    out = {
-        "foxglove_node": [
-            "-r",
-            f"__ns:={plan.namespace}",
-            "-p",
-            f"port:={plan.foxglove_port or 0}",
-        ],
-        "recorder_node": recorder,
-    }
+    live = ["-p", f"port:={plan.foxglove_port or 0}"]
+    if plan.tails:  # one live view of every fin, in the root namespace
+        live += ["-r", "__ns:=/", "-p", f"namespaces:=[{','.join(f.namespace for f in fins)}]"]
+    else:
+        live += ["-r", f"__ns:={plan.namespace}"]
+    out = {"foxglove_node": live, "recorder_node": recorder}
     for fin in fins:
         ns = ["-r", f"__ns:={fin.namespace}"]
         out[fin.key("controller_node")] = (
@@ -278,6 +275,8 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
     try:
         arguments = node_arguments(plan)
         procs["recorder_node"] = _start("recorder_node", arguments["recorder_node"], logs, env)
+        if plan.foxglove_port is not None:  # first: it has the longest to discover the others
+            procs["foxglove_node"] = _start("foxglove_node", arguments["foxglove_node"], logs, env)
         for fin in fins:
             key = fin.key("controller_node")
             procs[key] = _start(key, arguments[key], logs, env)
@@ -285,7 +284,6 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
             for transition in ("configure", "activate"):
                 _transition(sup, executor, fin, transition, procs, logs)
         if plan.foxglove_port is not None:
-            procs["foxglove_node"] = _start("foxglove_node", arguments["foxglove_node"], logs, env)
             _await_live_view(procs["foxglove_node"], logs, start + wall_limit_s)
         _await_recorder_on_commands(sup, fins, procs, logs, start + wall_limit_s)
         for fin in fins:

@@ -35,3 +35,28 @@ def rms_and_error(x: np.ndarray, batches: int = 20) -> tuple[np.ndarray, np.ndar
     batch_ms = np.mean(x[:n].reshape(batches, -1, x.shape[1]) ** 2, axis=1)
     se = np.std(np.sqrt(batch_ms), axis=0, ddof=1) / np.sqrt(batches)
     return np.sqrt(np.mean(x[:n] ** 2, axis=0)), se
+
+
+def lockstep_loop(dplant, voltage_limit: float, n: int, command, draw):
+    """The lockstep ROS loop's recursion, sample by sample, as the tests rebuild it offline:
+    y_k and z_k from the plant, the command answering y_k (``command(k, y_k)``) applied over
+    the next sample (the one-sample delay), the plant advanced with the increments
+    ``draw(k)``; (z, applied V)."""
+    from tail_buffet_ros.simulation.integrate import PlantStepper
+
+    plant = PlantStepper(dplant, voltage_limit)
+    held = np.zeros(dplant.Gamma.shape[1])
+    z, V = np.empty(n), np.empty((n, held.size))
+    for k in range(n):
+        y, z[k] = plant.outputs()
+        answer = command(k, y)
+        V[k], _ = plant.advance(held, draw(k))
+        held = answer
+    return z, V
+
+
+def enabled_from(stepper, k_on: int):
+    """The ``command`` of :func:`lockstep_loop` of a controller switched on from rest at
+    sample ``k_on`` (zeros before: control off)."""
+    zeros = np.zeros(stepper.dctrl.Dd.shape[0])
+    return lambda k, y: stepper.command(y)[0] if k >= k_on else zeros

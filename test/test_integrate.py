@@ -234,15 +234,22 @@ def test_twin_fins_buffet_coherence_is_the_configured_one(problem, coherence):
     stays each fin's own."""
     import scipy.signal
 
-    n, dt = 60_000, 2e-3
+    n, dt = 40_000, 2e-3
     dp, xi, (za, zb) = _fin_responses(problem, coherence, n, dt)
     nb = dp.L.shape[1] - dp.n_sensor_noise
     assert not np.any(xi[0][:, nb:] == xi[1][:, nb:])  # own sensor noise, whatever c
     if coherence == 1.0:
         np.testing.assert_array_equal(xi[0][:, :nb], xi[1][:, :nb])
     settled = slice(1000, None)
-    r = np.corrcoef(za[settled], zb[settled])[0, 1]
-    assert r == pytest.approx(np.sqrt(coherence), abs=0.05)
+    a, b = za[settled], zb[settled]
+    r, rho = np.corrcoef(a, b)[0, 1], np.sqrt(coherence)
+    # Bartlett: for two identical filters of white noises correlated by rho, the sample
+    # correlation's variance is (1 - rho^2)^2 sum_k rho_x(k)^2 / N (a lightly damped response
+    # has few independent samples).
+    x = (a - a.mean()) / a.std()
+    acf = np.fft.irfft(np.abs(np.fft.rfft(x, 2 * x.size)) ** 2)[: x.size // 10] / x.size
+    sigma = (1 - rho**2) * np.sqrt((2 * np.sum(acf[1:] ** 2) + acf[0] ** 2) / x.size)
+    assert abs(r - rho) <= 4 * sigma + 1e-12, (r, rho, sigma)
     f, coh = scipy.signal.coherence(za[settled], zb[settled], fs=1 / dt, nperseg=2048)
     _, g = scipy.signal.welch(za[settled], fs=1 / dt, nperseg=2048)
     band = g > 0.01 * g.max()  # where the response has its energy

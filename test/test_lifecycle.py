@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from control_helpers import lockstep_loop
 from ros_helpers import ros_env, run_script, start_node, stop
 
 from tail_buffet_ros.analysis.replay import read_recording
 from tail_buffet_ros.config.tail import load_config
-from tail_buffet_ros.simulation.integrate import PlantStepper, SwitchingController, white_noise
+from tail_buffet_ros.simulation.integrate import SwitchingController, white_noise
 from tail_buffet_ros.simulation.sampled_tail import (
     sampled_controller,
     sampled_plant,
@@ -126,19 +127,16 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     n = len(m.t)
     xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
 
-    def offline(ramp: int) -> np.ndarray:
-        plant = PlantStepper(dplant, cfg.control.voltage_limit)
+    def offline(ramp: int) -> tuple[np.ndarray, np.ndarray]:
         loop = SwitchingController(ctrl["dlqg"], voltage_limiter(cfg), ramp)
-        held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
         plan = dict(zip(k_switch, (ctrl["lqg"], ctrl["off"])))
-        for k in range(n):
-            y, z[k] = plant.outputs()
+
+        def command(k: int, y: np.ndarray) -> np.ndarray:
             if k in plan:
                 loop.switch(plan[k])
-            command = loop.command(y)[0]
-            V[k], _ = plant.advance(held, xi[k])  # the one-sample delay
-            held = command
-        return z, V
+            return loop.command(y)[0]
+
+        return lockstep_loop(dplant, cfg.control.voltage_limit, n, command, lambda k: xi[k])
 
     z, V = offline(RAMP)
     assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z))

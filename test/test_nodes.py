@@ -18,6 +18,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
+from control_helpers import enabled_from, lockstep_loop
 from ros_helpers import probe, ros_env, start_node, stop, wait_for_log
 
 from tail_buffet_ros.analysis.replay import read_recording
@@ -25,7 +26,6 @@ from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.simulation.windowed import WindowedLoop
 from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
-    PlantStepper,
     discrete_loop,
     simulate,
     white_noise,
@@ -127,14 +127,9 @@ def test_lockstep_switch_at_a_sample_equals_the_offline_loop(tmp_path, models):
     n, k_on = int(round(1.5 * rate)), int(round(0.5 * rate))
     assert len(m.t) == n and s["lost_commands"] == 0
     xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
-    plant = PlantStepper(dplant, cfg.control.voltage_limit)
     ctrl = ControllerStepper(dctrl, voltage_limiter(cfg))
-    held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
-    for k in range(n):
-        y, z[k] = plant.outputs()
-        command = ctrl.command(y)[0] if k >= k_on else np.zeros_like(held)
-        V[k], _ = plant.advance(held, xi[k])  # the one-sample delay
-        held = command
+    on = enabled_from(ctrl, k_on)
+    z, V = lockstep_loop(dplant, cfg.control.voltage_limit, n, on, lambda k: xi[k])
     assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z))
     assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V))
     assert not np.any(m.V[: k_on + 1]) and np.all(np.any(m.V[k_on + 2 :] != 0, axis=1))
@@ -413,12 +408,15 @@ def test_twin_tails_run_both_fins_with_the_configured_noise(tmp_path, models):
     correlation of their responses the one of those offline loops."""
     from tail_buffet_ros.simulation.integrate import FinNoise
 
+    SETTLE_S = 0.5
     cfg, dplant, dctrl = models
     text = (Path(__file__).resolve().parents[1] / "config" / "tail_buffet.yaml").read_text()
     assert "  fin_coherence: 0.0\n" in text
     config = tmp_path / "twin.yaml"
-    config.write_text(text.replace("  fin_coherence: 0.0\n", "  fin_coherence: 0.5\n"))
-    open_s, closed_s = 3.2, 0.3
+    assert "  settle_s: 2.0 " in text
+    text = text.replace("  fin_coherence: 0.0\n", "  fin_coherence: 0.5\n")
+    config.write_text(text.replace("  settle_s: 2.0 ", f"  settle_s: {SETTLE_S} "))  # shorter
+    open_s, closed_s = 1.6, 0.3
     s = _sil(
         tmp_path / "out",
         ros_env(),
@@ -438,21 +436,15 @@ def test_twin_tails_run_both_fins_with_the_configured_noise(tmp_path, models):
         m = read_recording(tmp_path / "out" / "sil.mcap", f"/{fin}").monitor
         seed = cfg.simulation.seed
         noise = FinNoise(seed, seed + 1 + index, dplant.L.shape[1], dplant.n_sensor_noise, 0.5)
-        plant = PlantStepper(dplant, cfg.control.voltage_limit)
-        ctrl = ControllerStepper(dctrl, voltage_limiter(cfg))
-        held, z, V = np.zeros(dplant.Gamma.shape[1]), np.empty(n), np.empty((n, 9))
-        for k in range(n):
-            y, z[k] = plant.outputs()
-            command = ctrl.command(y)[0] if k >= k_on else np.zeros_like(held)
-            V[k], _ = plant.advance(held, noise.draw())
-            held = command
+        on = enabled_from(ControllerStepper(dctrl, voltage_limiter(cfg)), k_on)
+        z, V = lockstep_loop(dplant, cfg.control.voltage_limit, n, on, lambda k: noise.draw())
         assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z)), fin
         assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V)), fin
         z_fins[fin] = z
     # The open segment of the analysis: from the settling time to the first applied voltage.
     switch = int(round(s["fins"]["left"]["switch_time_s"] * rate))
     assert switch == k_on + 1  # the command answering sample k_on is applied over the next
-    settled = slice(int(round(cfg.simulation.settle_s * rate)), switch)
+    settled = slice(int(round(SETTLE_S * rate)), switch)
     r = np.corrcoef(z_fins["left"][settled], z_fins["right"][settled])[0, 1]
     assert s["inter_fin"]["open_loop_correlation"] == pytest.approx(r, abs=1e-9)
     assert 0.2 < r < 0.95  # correlated, not the same load

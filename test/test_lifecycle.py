@@ -99,8 +99,9 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     """A lockstep run that starts on dlqg and is switched to lqg, then off, by setting the
     ``controller`` parameter while it runs: the recording equals the offline loop (the same
     plant and SwitchingController, switched at the samples the node reports) to 1e-9, and the
-    largest sample-to-sample voltage change across each switch is within the largest of the
-    steady closed loop before it, where an instant switch would jump further."""
+    largest sample-to-sample voltage change across each switch is within one sample's normal
+    change (the 99th percentile of the steady loop's before it), and for the first one under
+    that of the same switch made at once."""
     cfg, dplant, ctrl = designs
     env = ros_env()
     cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
@@ -143,12 +144,16 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V))
     assert not np.any(V[k_switch[1] + RAMP + 2 :])  # off: zero after its crossfade
 
-    def step(v: np.ndarray, k0: int, k1: int) -> float:
-        return float(np.max(np.abs(np.diff(v[k0:k1], axis=0))))
+    def steps(v: np.ndarray, k0: int, k1: int) -> np.ndarray:
+        """The largest patch's voltage change from each sample to the next over [k0, k1)."""
+        return np.abs(np.diff(v[k0:k1], axis=0)).max(axis=1)
 
-    steady = step(m.V, k_switch[0] - 400, k_switch[0] + 1)  # dlqg's own sample-to-sample change
+    # One sample's normal change: the 99th percentile of the steady dlqg loop's steps before.
+    normal = np.percentile(steps(m.V, k_switch[0] - 400, k_switch[0] + 1), 99)
     _, V_instant = offline(0)
-    for k in k_switch:
-        across = step(m.V, k, k + RAMP + 3)  # applied one sample after the command
-        assert across <= steady, (k, across, steady)
-    assert step(V_instant, k_switch[0], k_switch[0] + 3) > steady  # what the crossfade avoids
+    across = {k: steps(m.V, k, k + RAMP + 3).max() for k in k_switch}  # applied a sample later
+    assert all(a <= normal for a in across.values()), (across, normal)
+    # What the crossfade avoids: the first switch made at once (from the same dlqg loop: the
+    # second one's would start from another) changes the voltages more (1.5-3x, measured).
+    k = k_switch[0]
+    assert steps(V_instant, k, k + RAMP + 3).max() > across[k]

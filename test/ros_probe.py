@@ -70,18 +70,23 @@ def main() -> None:
             }
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, runtime.STATUS_QOS)
+    echo = None
     if args.echo:
 
         def on_echo(msg: JointState) -> None:
             last["echo"] = {"name": list(msg.name), "effort": list(msg.effort)}
 
-        node.create_subscription(JointState, args.echo, on_echo, runtime.DATA_QOS)
+        echo = node.create_subscription(JointState, args.echo, on_echo, runtime.DATA_QOS)
     pub = node.create_publisher(JointState, args.topic, runtime.DATA_QOS)
     executor = runtime.make_executor()
     executor.add_node(node)
     deadline = time.monotonic() + 30
+    # Listening starts once every endpoint is matched (a loaded machine took longer than the
+    # listening time to match the echoed topic's writer: the probe then reported nothing).
     while time.monotonic() < deadline and (
-        pub.get_subscription_count() == 0 or not set(args.wait_for) <= set(last)
+        pub.get_subscription_count() == 0
+        or (echo is not None and echo.get_publisher_count() == 0)
+        or not set(args.wait_for) <= set(last)
     ):
         executor.spin_once(timeout_sec=0.05)
     for kind in args.kinds:

@@ -3,6 +3,8 @@ windowed integrator, noise draws, the slew limiter, sensor noise."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -254,3 +256,29 @@ def test_twin_fins_buffet_coherence_is_the_configured_one(problem, coherence):
     _, g = scipy.signal.welch(za[settled], fs=1 / dt, nperseg=2048)
     band = g > 0.01 * g.max()  # where the response has its energy
     assert np.median(coh[band]) == pytest.approx(coherence, abs=0.08)
+
+
+@pytest.mark.parametrize("a, bk", [(0.9, 0.3), (0.5, 0.05), (-0.2, 0.4)])
+def test_gain_margin_is_the_jury_boundary_of_a_scalar_loop(a, bk):
+    """x+ = a x + g b u, u = -k x: without delay the loop pole a - g b k leaves the unit circle
+    at g = (1 + a) / (b k); with one sample of delay the characteristic polynomial is
+    z^2 - a z + g b k, whose Jury conditions (1 - a + g b k > 0, 1 + a + g b k > 0 hold for
+    |a| < 1, g > 0) leave g b k < 1: g = 1 / (b k)."""
+    from tail_buffet_ros.simulation.integrate import DiscretePlant, gain_margin
+
+    plant = DiscretePlant(
+        Phi=np.array([[a]]),
+        Gamma=np.array([[bk]]),
+        L=np.zeros((1, 1)),
+        C_meas=np.eye(1),
+        C_A=np.eye(1),
+        dt=1e-3,
+    )
+    gain = DiscreteController(
+        Ad=np.zeros((0, 0)), Bd=np.zeros((0, 1)), Cd=np.zeros((1, 0)), Dd=-np.eye(1),
+        Hd=np.zeros((0, 1)),
+    )  # fmt: skip
+    assert gain_margin(plant, gain, 0) == pytest.approx((1 + a) / bk, rel=1e-6)
+    assert gain_margin(plant, gain, 1) == pytest.approx(1 / bk, rel=1e-6)
+    unstable = dataclasses.replace(plant, Phi=np.array([[1.5]]))
+    assert np.isnan(gain_margin(unstable, gain, 1))  # unstable as it is: no margin

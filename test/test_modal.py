@@ -113,3 +113,12 @@ def test_modal_piezo_load_is_modal_work_of_the_static_response(strip_structure):
     modal_static = (w @ (-fe.B_modal[:, 0] / omega2))[0]
     fe_static = strip_structure.static_deflection_at(tip, np.array([1.0]))[0]
     assert modal_static == pytest.approx(fe_static, rel=0.02)
+
+
+def test_the_same_model_solved_twice_gives_the_same_modes_bit_for_bit(strip_structure):
+    """Shift-invert Lanczos from ARPACK's random start gave frequencies that differed by ~1e-7
+    from run to run (the stiffness's condition number is ~1e11), enough to move a design tuned
+    near its stability edge; the start is fixed, so a model is reproducible from its inputs."""
+    again = solve_fe_model(strip_structure.config)
+    np.testing.assert_array_equal(again.freq_hz, strip_structure.fe.freq_hz)
+    np.testing.assert_array_equal(again.uz_modes, strip_structure.fe.uz_modes)

@@ -185,6 +185,7 @@ def test_watchdog_zeroes_the_voltages_when_the_plant_stops_and_resumes(tmp_path,
             "--echo",
             "/tail/voltage_cmd",
         )
+        assert "echo" in tripped, f"no command on /tail/voltage_cmd while tripped: {tripped}"
         assert tripped["echo"]["effort"] == [0.0] * 9  # zeros on the command topic
         c = tripped["controller_node"]
         assert c["values"]["watchdog"] == "tripped" and c["level"] == 2  # ERROR

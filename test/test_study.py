@@ -447,3 +447,61 @@ def test_a_worker_lost_mid_study_costs_its_point_a_rerun_not_the_study(
         point = {"airspeed": row["airspeed"]}
         fresh = evaluate_point(inputs.base, inputs.fe, point, inputs.fixed)
         assert row["reduction_pct"] == pytest.approx(fresh["reduction_pct"], rel=1e-12)
+
+
+def test_where_stability_bounds_the_control_the_tuned_design_keeps_a_6_db_gain_margin(
+    study_config,
+):
+    """The coarse tail's suboptimal design goes unstable before its 3-sigma voltage reaches the
+    limit. The plain boundary search ends on the stability edge (a design whose figures jumped
+    between 12 and 36 % reduction with the model's last digits); the tuned one keeps +6 dB
+    (MIL-A-8870C), within the limit."""
+    from tail_buffet_ros.control_design.tail_design import (
+        control_problem,
+        design_evaluation,
+        design_sampling,
+        loop_margins,
+        tuned_controller,
+    )
+    from tail_buffet_ros.control_design.tuning import tune
+
+    c, evaluate = study_config.control, design_evaluation(study_config)
+    problem = control_problem(study_config)
+    tuned = tuned_controller(study_config, problem)
+    edge = tune(
+        problem.plant,
+        c.controller,
+        c.voltage_limit,
+        c.rho_grid.values(),
+        c.sensor_noise,
+        tuned.rms_open,
+        evaluate=evaluate,
+        sampling=design_sampling(study_config),
+    )
+    assert edge.stats.max_3sigma_V < 0.95 * c.voltage_limit  # not the voltage: stability
+    g_edge = evaluate.gain_margin(problem.plant, edge.controller)
+    g = evaluate.gain_margin(problem.plant, tuned.controller)
+    radius = [
+        np.max(np.abs(np.linalg.eigvals(_sampled_loop(study_config, problem, t).Phi)))
+        for t in (edge, tuned)
+    ]
+    print(f"gain margins: edge {g_edge:.4f}, tuned {g:.4f}; spectral radii {radius}")
+    assert g_edge < 2.0 <= g  # the plain search's design lacks the margin
+    assert radius[1] < radius[0]  # and its loop's slowest pole was nearer the unit circle
+    assert tuned.feasible and tuned.stats.max_3sigma_V <= c.voltage_limit
+    assert 0 < tuned.reduction < edge.reduction  # the margin costs reduction
+    assert loop_margins(study_config, problem, tuned)["closed_loop_stable"]
+
+
+def _sampled_loop(config, problem, tuned):
+    from tail_buffet_ros.simulation.integrate import (
+        discrete_loop,
+        discretize_controller,
+        discretize_plant,
+    )
+
+    dt = 1 / config.simulation.rate_hz
+    dplant = discretize_plant(problem.plant, tuned.controller, dt)
+    return discrete_loop(
+        dplant, discretize_controller(tuned.controller, dt), config.simulation.delay_samples
+    )

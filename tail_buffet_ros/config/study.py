@@ -72,6 +72,7 @@ POINT_METRICS = (
     "max_3sigma_voltage",
     "saturation_fraction",
     "delay_margin_s",
+    "gain_margin_db",
     "rho",
 )
 

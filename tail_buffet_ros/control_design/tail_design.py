@@ -69,8 +69,8 @@ DESIGN_SECTIONS = (
     "buffet",
     "control",
 )
-DESIGN_SCHEMA = "design-6"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
-# 6: the root-finding tuner
+DESIGN_SCHEMA = "design-7"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
+# 6: the root-finding tuner; 7: a gain margin where stability bounds the control
 #: The schemas of the models a design is tuned on: a change of how one is computed (a new fit)
 #: changes the design too, though no config section does.
 UPSTREAM_SCHEMAS = "|".join((FE_SCHEMA, GAF_SCHEMA, RFA_SCHEMA, FILTER_SCHEMA))
@@ -137,6 +137,7 @@ def tuned_controller(
             evaluate=evaluate,
             sampling=design_sampling(config),
             beyond=TRADEOFF_BEYOND,
+            margin=evaluate.gain_margin,
         )
         if c.voltage_budgets == "per_patch":
             tuned = spend_budgets(
@@ -197,16 +198,19 @@ def loop_eigenvalues(config: TailConfig, plant: Plant, controller: Controller) -
 
 
 def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> dict[str, object]:
-    """Closed-loop stability, the largest real part and the delay margin of a design (a
-    discrete-time design has its loop's delay built in: no margin computed, None)."""
+    """Closed-loop stability, the largest real part, the delay margin of a design (a
+    discrete-time design has its loop's delay built in: no margin computed, None) and the
+    upper gain margin (dB) of the sampled loop that runs (None: unstable; inf: beyond 40 dB)."""
     lam = loop_eigenvalues(config, problem.plant, tuned.controller)
     continuous_design = tuned.controller.dt is None
+    g = design_evaluation(config).gain_margin(problem.plant, tuned.controller)
     return {
         "closed_loop_stable": bool(np.all(lam.real < 0)),
         "max_real_eigenvalue": float(np.max(lam.real)),
         "delay_margin_s": (
             delay_margin(problem.plant, tuned.controller) if continuous_design else None
         ),
+        "gain_margin_db": None if np.isnan(g) else float(20 * np.log10(g)),
     }
 
 

@@ -23,18 +23,21 @@ limit and the reduction hold where the controller runs.
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from ..metrics import reduction, three_sigma
+from ..quality import warn
 from .performance import Statistics, close_loop, statistics
 from .plant import Plant
 from .registry import controller_kind
 from .synthesis import Controller, Sampling, design
 
 Evaluate = Callable[[Plant, Controller], Statistics]
+log = logging.getLogger(__name__)
 
 
 def continuous(plant: Plant, controller: Controller) -> Statistics:
@@ -162,6 +165,7 @@ def tune(
     evaluate: Evaluate = continuous,
     sampling: Sampling | None = None,
     beyond: int = 0,
+    margin: Callable[[Plant, Controller], float] | None = None,
 ) -> Tuned:
     """The feasible design of ``rho_grid``'s range with the largest reduction, each design
     judged by ``evaluate`` against ``rms_open`` (the same loop's open-loop rms at A);
@@ -174,6 +178,11 @@ def tune(
     heavier end is unstable, to ``tolerance`` below the limit (:data:`BOUNDARY_TOLERANCE`).
     ``Tuned.curve`` holds every design made, lightest first; ``beyond``: that many more grid
     weights past the first design over the limit, for the curve only (what more voltage buys).
+
+    Where stability, not the voltage, ends the feasible range (the first heavier design is
+    unstable or fails) and ``margin`` (plant, controller) -> upper gain margin is given, the
+    boundary is that of :data:`STABILITY_BOUND_GAIN_MARGIN` instead (:func:`_margin_bounded`):
+    the edge of stability itself is no design to fly.
     """
     kind = controller_kind(name)
     kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
@@ -213,8 +222,67 @@ def tune(
             raise ValueError(f"controller {name!r}: the design failed at the lightest weight")
         return Tuned(*over[0], _by_weight(curve), False, rms_open=rms_open)
     if over is not None and kind.weighted:
-        best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
+        if over[2] is None and margin is not None:
+            keeps = lambda ctrl: margin(plant, ctrl) >= STABILITY_BOUND_GAIN_MARGIN  # noqa: E731
+            best = _margin_bounded(attempt, excess, keeps, best, over[1], rhos, kind.warm_start)
+        else:
+            best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
     return Tuned(*best, _by_weight(curve), True, rms_open=rms_open)
+
+
+#: The upper gain margin (factor on the actuators' effectiveness) a design keeps where stability
+#: bounds the control before the voltage limit: +6 dB, the aeroservoelastic gain margin of
+#: MIL-A-8870C. The plain boundary search ends on the stability edge there, where a design's
+#: figures jump with the model's last digits (the coarse study tail's suboptimal design: 12-36 %
+#: reduction, 226-590 V, between runs whose FE frequencies differed by 1e-7; a 5.5 dB margin
+#: and a loop pole less damped than any open-loop one). With the margin: 19.7 %, 413 V, 6.7 dB.
+STABILITY_BOUND_GAIN_MARGIN = 2.0
+MARGIN_STEPS = 8  # bisections of log rho between a design with the margin and one without
+
+
+def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) -> tuple:
+    """The heaviest design within the voltage limit that ``keeps`` the gain margin, below
+    ``rho_over`` (unstable or not designed): from ``best`` (the heaviest feasible grid design)
+    or, if it lacks the margin, the next lighter grid weight that has it, by bisection of
+    log rho (:data:`MARGIN_STEPS`). Where no grid design has it, ``best``, with a warning."""
+
+    def ok(t) -> bool:
+        f = excess(t)
+        return f is not None and f <= 0 and keeps(t[0])
+
+    x_hi = np.log(rho_over)
+    lo = best
+    if not ok(lo):
+        start = best[0].K if warm_start else None
+        for rho in np.sort(rhos[rhos > best[0].rho]):  # lighter and lighter
+            x_hi, t = np.log(lo[0].rho), attempt(float(rho), start)
+            if t is not None and ok(t):
+                lo = t
+                break
+            lo = t if t is not None else lo
+        else:
+            warn(
+                f"control: no {best[0].name} design on control.rho_grid keeps a "
+                f"{20 * np.log10(STABILITY_BOUND_GAIN_MARGIN):.0f} dB gain margin; the one "
+                f"chosen (rho = {best[0].rho:.3g}) is near its stability edge"
+            )
+            return best
+    x_lo = np.log(lo[0].rho)
+    for _ in range(MARGIN_STEPS):
+        x = 0.5 * (x_lo + x_hi)
+        t = attempt(float(np.exp(x)), lo[0].K if warm_start else None)
+        if t is not None and ok(t) and t[2] >= lo[2]:
+            lo, x_lo = t, x
+        else:
+            x_hi = x
+    log.info(
+        "control: %s: stability bounds the control before the voltage limit; tuned to a "
+        "%.0f dB gain margin at rho = %.3g",
+        lo[0].name,
+        20 * np.log10(STABILITY_BOUND_GAIN_MARGIN),
+        lo[0].rho,
+    )
+    return lo
 
 
 def _beyond(attempt, rhos, over, warm_start) -> None:

@@ -460,6 +460,45 @@ class SampledEvaluation:
         )
         return loop_statistics(loop)
 
+    def gain_margin(self, plant: Plant, controller: Controller) -> float:
+        """The upper gain margin of the sampled loop (:func:`gain_margin`)."""
+        dplant = discretize_plant(plant, controller, self.dt)
+        return gain_margin(dplant, discretize_controller(controller, self.dt), self.delay_samples)
+
+
+#: Gain margins are searched up to this factor (40 dB); beyond it the margin is inf.
+GAIN_MARGIN_MAX = 100.0
+_GAIN_SCAN = 1.25  # the scan's step before the bisection: a conditionally stable band of a
+# narrower width in log gain would be missed
+_GAIN_BISECTIONS = 30
+
+
+def gain_margin(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> float:
+    """The upper gain margin: the smallest factor g >= 1 on the actuators' effectiveness (the
+    plant's input matrix times g, the controller unchanged) at which the sampled loop is no
+    longer stable (spectral radius 1), to 1e-6 in log g; inf if it stays stable up to
+    :data:`GAIN_MARGIN_MAX`, nan if the loop is unstable as it is."""
+    import dataclasses
+
+    def stable(g: float) -> bool:
+        p = dataclasses.replace(dplant, Gamma=g * dplant.Gamma)
+        return bool(
+            np.max(np.abs(np.linalg.eigvals(discrete_loop(p, dctrl, delay_samples).Phi))) < 1
+        )
+
+    if not stable(1.0):
+        return float("nan")
+    lo = 1.0
+    while stable(lo * _GAIN_SCAN):
+        lo *= _GAIN_SCAN
+        if lo >= GAIN_MARGIN_MAX:
+            return float("inf")
+    lo, hi = np.log(lo), np.log(lo * _GAIN_SCAN)
+    for _ in range(_GAIN_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(float(np.exp(mid))) else (lo, mid)
+    return float(np.exp(hi))
+
 
 def displacement_psd(loop: DiscreteLoop, freq_hz: np.ndarray, dt: float) -> np.ndarray:
     """Two-sided PSD of z_A (m^2 s/rad) of the sampled loop, dt |C_A (z I - Phi)^-1 L|^2.

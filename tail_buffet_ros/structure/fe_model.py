@@ -34,7 +34,7 @@ log = logging.getLogger(__name__)
 #: Config sections that define the FE solution (damping and truncation are applied afterwards).
 FE_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches")
 #: Bump when the FE formulation changes, so stale cache entries are not reused.
-FE_SCHEMA = "fe-1"
+FE_SCHEMA = "fe-2"
 
 
 @dataclass(frozen=True)
@@ -113,6 +113,11 @@ def factorize(K: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray]:
     return lu.solve
 
 
+#: Seed of the shift-invert Lanczos start vector (:func:`lowest_modes`): the same modes, bit for
+#: bit, every time the same model is solved.
+EIGSH_SEED = 20090101
+
+
 def lowest_modes(
     K: sp.spmatrix, M: sp.spmatrix, k: int, solve: Callable[[np.ndarray], np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +131,11 @@ def lowest_modes(
     """
     k = min(k, K.shape[0] - 2)
     op = LinearOperator(K.shape, matvec=solve, dtype=float)
-    _, vecs = eigsh(K, k=k, M=M, sigma=0.0, which="LM", OPinv=op)
+    # A fixed starting vector: ARPACK's default is random, and K is so ill-conditioned
+    # (cond ~2e11 on the coarse test tail) that the modes then differ from run to run by
+    # ~1e-7 in frequency, enough to move a design tuned near its stability edge.
+    v0 = np.random.default_rng(EIGSH_SEED).standard_normal(K.shape[0])
+    _, vecs = eigsh(K, k=k, M=M, sigma=0.0, which="LM", OPinv=op, v0=v0)
     vecs = solve(M @ vecs)
     w2, ritz = scipy.linalg.eigh(vecs.T @ (K @ vecs), vecs.T @ (M @ vecs))
     vecs = vecs @ ritz

@@ -199,6 +199,7 @@ def _figures(
         "max_3sigma_voltage": st.max_3sigma_V if st.stable else None,
         "saturation_fraction": saturation_fraction(st.rms_V, cfg.control.voltage_limit),
         "delay_margin_s": margins["delay_margin_s"],
+        "gain_margin_db": margins["gain_margin_db"],
         "rho": tuned.controller.rho,
     }
     if compare and fixed is not None:

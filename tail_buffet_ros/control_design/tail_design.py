@@ -149,6 +149,7 @@ def tuned_controller(
                 hsv_tolerance=c.lqg_hsv_tolerance,
                 evaluate=evaluate,
                 sampling=design_sampling(config),
+                margin=evaluate.gain_margin,
             )
         log.info(
             "control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",

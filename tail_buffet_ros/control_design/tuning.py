@@ -238,6 +238,9 @@ def tune(
 #: and a loop pole less damped than any open-loop one). With the margin: 19.7 %, 413 V, 6.7 dB.
 STABILITY_BOUND_GAIN_MARGIN = 2.0
 MARGIN_STEPS = 8  # bisections of log rho between a design with the margin and one without
+#: A tuned design this fraction or more under the voltage limit was bounded by stability (a
+#: voltage-bounded one is within BOUNDARY_TOLERANCE of it).
+STABILITY_BOUND_SLACK = 10 * BOUNDARY_TOLERANCE
 
 
 def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) -> tuple:
@@ -342,20 +345,23 @@ SECANT_STEPS = 6  # secant steps on log(3 sigma V) against log rho (2-4 reach 0.
 SECANT_TOLERANCE = 2e-3  # the boundary design's largest 3 sigma voltage within 0.2 % of the limit
 
 
-def _trial(plant, name, rho, r_scale, voltage_limit, rms_open, evaluate, kw) -> tuple | None:
-    """(controller, statistics, reduction, log(3 sigma max V / limit)), or None if it fails or
-    is unstable (an evaluation that fails counts as failed here)."""
+def _trial(
+    plant, name, rho, r_scale, voltage_limit, rms_open, evaluate, kw, keeps=None
+) -> tuple | None:
+    """(controller, statistics, reduction, log(3 sigma max V / limit)), or None if it fails, is
+    unstable or lacks the margin ``keeps`` (controller) -> bool asks for (an evaluation that
+    fails counts as failed here)."""
     try:
         t = _designed(plant, name, rho, rms_open, evaluate, r_scale=r_scale, **kw)
     except (ValueError, np.linalg.LinAlgError):
         return None
-    if t is None or not t[1].stable:
+    if t is None or not t[1].stable or (keeps is not None and not keeps(t[0])):
         return None
     return (*t, float(np.log(t[1].max_3sigma_V / voltage_limit)))
 
 
 def _voltage_boundary(
-    plant, name, rho, r_scale, voltage_limit, rms_open, evaluate=continuous, **kw
+    plant, name, rho, r_scale, voltage_limit, rms_open, evaluate=continuous, keeps=None, **kw
 ):
     """The design at the largest-control rho near ``rho`` whose 3 sigma voltages stay within
     the limit, as (controller, statistics, reduction); None if none does.
@@ -366,7 +372,7 @@ def _voltage_boundary(
     """
 
     def trial(r):
-        return _trial(plant, name, r, r_scale, voltage_limit, rms_open, evaluate, kw)
+        return _trial(plant, name, r, r_scale, voltage_limit, rms_open, evaluate, kw, keeps)
 
     target = np.log(1 - SECANT_TOLERANCE / 2)
     x0, t0 = np.log(rho), trial(rho)
@@ -409,13 +415,23 @@ def spend_budgets(
     hsv_tolerance: float = 0.0,
     evaluate: Evaluate = continuous,
     sampling: Sampling | None = None,
+    margin: Callable[[Plant, Controller], float] | None = None,
 ) -> Tuned:
     """Per-patch voltage budgets from the shared-weight design ``tuned`` (module docstring);
-    returns the better of the two, the shared one if the budgets do not help."""
+    returns the better of the two, the shared one if the budgets do not help. Where stability
+    bounded the shared weight (its voltage under the limit) and ``margin`` is given, the budget
+    designs keep :data:`STABILITY_BOUND_GAIN_MARGIN` too (else they would end on the edge:
+    the default tail's reduced lqg at 0.2 dB)."""
     ctrl = tuned.controller
     if ctrl.rho is None or not tuned.feasible:  # nothing weighted to spend
         return tuned
     kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
+    keeps = None
+    if (
+        margin is not None
+        and tuned.stats.max_3sigma_V < (1 - STABILITY_BOUND_SLACK) * voltage_limit
+    ):
+        keeps = lambda c: margin(plant, c) >= STABILITY_BOUND_GAIN_MARGIN  # noqa: E731
     scale = np.ones(plant.B_u.shape[1])
     best, current = tuned, (ctrl, tuned.stats, tuned.reduction)
     for step in range(BUDGET_STEPS):
@@ -426,7 +442,7 @@ def spend_budgets(
             break  # the budgets do not help this controller (the reduced lqg here)
         scale = scale * np.sqrt(np.clip(used, 1e-3, None))
         found = _voltage_boundary(
-            plant, ctrl.name, current[0].rho, scale, voltage_limit, rms_open, evaluate, **kw
+            plant, ctrl.name, current[0].rho, scale, voltage_limit, rms_open, evaluate, keeps, **kw
         )
         if found is None:
             break

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import math
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
@@ -150,6 +151,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
         spillover_fit_ahead,
         tuned_controller,
     )
+    from ..control_design.tuning import STABILITY_BOUND_GAIN_MARGIN
 
     cfg = _with_controller(args.tail, args.controller)
     problem = control_problem(cfg)
@@ -165,6 +167,14 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             f"{1e3 * summary['delay_margin_s']:.2f} ms is within the sampled loop's own delay "
             f"({1e3 * delay_s:g} ms: simulation.delay_samples and the hold): the loop that runs "
             "is likely unstable; check it with tail-buffet simulate"
+        )
+    # A design under the aeroservoelastic gain margin of MIL-A-8870C is reported.
+    gm, required = summary["gain_margin_db"], 20 * math.log10(STABILITY_BOUND_GAIN_MARGIN)
+    if summary["closed_loop_stable"] and gm is not None and gm < required:
+        warn(
+            f"control: the {tuned.controller.name} design's gain margin is {gm:.1f} dB, under "
+            f"the {required:.0f} dB of MIL-A-8870C: its loop goes unstable with the actuators "
+            f"{100 * (10 ** (gm / 20) - 1):.0f} % more effective than modelled"
         )
     summary["spillover"] = spillover_check(cfg, tuned)
     if args.export is not None:

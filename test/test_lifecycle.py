@@ -122,7 +122,10 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     assert [n for n, _ in switches] == ["lqg", "off"]
     rate = cfg.simulation.rate_hz
     k_switch = [int(round(t * rate)) for _, t in switches]
-    assert 800 <= k_switch[0] < 1000 and 1400 <= k_switch[1] < 1600
+    # Each applied after its request and before the next one, the last with room for its
+    # crossfade (lockstep runs as fast as the nodes do, so how many samples pass while the node
+    # loads the design depends on the machine's load).
+    assert 800 <= k_switch[0] < 1400 <= k_switch[1] < 2000 - RAMP - 10, k_switch
 
     m = read_recording(tmp_path / "sil.mcap").monitor
     n = len(m.t)

@@ -159,3 +159,28 @@ def test_few_designs_find_the_boundary_a_plain_search_finds(problem, name):
         else:
             hi = mid
     assert abs(tuned.reduction - best) <= 1e-3 * best
+
+
+def test_a_riccati_failure_at_a_heavy_weight_bounds_the_sweep(problem, monkeypatch):
+    """slycot raises SlycotArithmeticError ("Hamiltonian has less than n stable eigenvalues")
+    where a weight puts the Hamiltonian's eigenvalues at the imaginary axis; the sweep treats
+    that weight as not designable, as it does an unstable one, instead of failing (a study
+    point's redesign ended with that error). Made to fail below a weight here: the tuned
+    design is the heaviest one above it, within the limit."""
+    from slycot.exceptions import SlycotArithmeticError
+
+    import tail_buffet_ros.control_design.tuning as tuning
+
+    p, real = problem.plant, tuning.design
+    free = tune(p, "lqr", 600.0, np.geomspace(1e-13, 1e-6, 15), 1e-8, problem.rms_open)
+    floor = 3 * free.controller.rho  # heavier control than the free optimum: not designable
+
+    def failing(plant, name, rho, **kw):
+        if rho < floor:
+            raise SlycotArithmeticError("The Hamiltonian has less than n stable eigenvalues", 2)
+        return real(plant, name, rho, **kw)
+
+    monkeypatch.setattr(tuning, "design", failing)
+    tuned = tune(p, "lqr", 600.0, np.geomspace(1e-13, 1e-6, 15), 1e-8, problem.rms_open)
+    assert tuned.feasible and floor <= tuned.controller.rho < 1.05 * floor
+    assert 0 < tuned.reduction < free.reduction

@@ -130,12 +130,19 @@ class Tuned:
         )
 
 
+#: What a design that cannot be made at a weight raises: slycot's Riccati solvers raise
+#: SlycotArithmeticError (an ArithmeticError: "Hamiltonian has less than n stable eigenvalues")
+#: where the weight puts the Hamiltonian's eigenvalues at the imaginary axis; that ended a
+#: study point's redesign instead of bounding its sweep.
+DESIGN_FAILURES = (ValueError, np.linalg.LinAlgError, ArithmeticError)
+
+
 def _designed(plant, name, rho, rms_open, evaluate, **design_kw) -> tuple | None:
     """(controller, statistics, reduction; nan when unstable) of the design at ``rho``, judged
     by ``evaluate``; None if the design fails."""
     try:
         ctrl = design(plant, name, rho, **design_kw)
-    except (ValueError, np.linalg.LinAlgError):
+    except DESIGN_FAILURES:
         return None
     st = evaluate(plant, ctrl)
     return ctrl, st, reduction(rms_open, st.rms_A) if st.stable else np.nan
@@ -353,7 +360,7 @@ def _trial(
     fails counts as failed here)."""
     try:
         t = _designed(plant, name, rho, rms_open, evaluate, r_scale=r_scale, **kw)
-    except (ValueError, np.linalg.LinAlgError):
+    except DESIGN_FAILURES:
         return None
     if t is None or not t[1].stable or (keeps is not None and not keeps(t[0])):
         return None

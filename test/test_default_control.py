@@ -67,12 +67,30 @@ def test_output_designs_stay_stable_on_the_spillover_plant(designs):
 
 
 def test_a_spillover_instability_is_said_loudly(designs):
-    """The continuous LQG, sampled with the one-sample delay, drives the modes it leaves out
-    unstable on this tail's sampled loop (measured): the check must say so, not pass it."""
-    cfg, _, t = designs
+    """The continuous LQG with its per-patch budgets spent to the voltage limit without the
+    gain margin the tuner keeps (0.2 dB: near its stability edge), sampled with the one-sample
+    delay, drives the modes it leaves out unstable on this tail's sampled loop (measured): the
+    check must say so, not pass it. The tuned one (6 dB) passes it."""
+    from tail_buffet_ros.control_design.tail_design import design_evaluation, design_sampling
+    from tail_buffet_ros.control_design.tuning import spend_budgets
+
+    cfg, problem, t = designs
+    c = cfg.control
+    edge = spend_budgets(
+        problem.plant,
+        t["lqg"],
+        c.voltage_limit,
+        c.sensor_noise,
+        t["lqg"].rms_open,
+        hsv_tolerance=c.lqg_hsv_tolerance,
+        evaluate=design_evaluation(cfg),
+        sampling=design_sampling(cfg),
+    )
+    assert edge.stats.stable and edge.stats.max_3sigma_V <= c.voltage_limit
     with pytest.warns(ResultWarning, match="unstable on the sampled loop with 12 modes"):
-        check = spillover_check(cfg, t["lqg"])
+        check = spillover_check(cfg, edge)
     assert check["evaluated"] and not check["stable"] and check["reduction_pct"] is None
+    assert spillover_check(cfg, t["lqg"])["stable"]
 
 
 def test_simulated_default_loop(capsys):

@@ -100,8 +100,8 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     ``controller`` parameter while it runs: the recording equals the offline loop (the same
     plant and SwitchingController, switched at the samples the node reports) to 1e-9, and the
     largest sample-to-sample voltage change across each switch is within one sample's normal
-    change (the 99th percentile of the steady loop's before it), and for the first one under
-    that of the same switch made at once."""
+    change (the 99th percentile of the steady loop's before it), and the switch to off made
+    at once changes them more than its crossfade."""
     cfg, dplant, ctrl = designs
     env = ros_env()
     cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
@@ -131,18 +131,20 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     n = len(m.t)
     xi = white_noise(cfg.simulation.seed, n, dplant.L.shape[1])
 
-    def offline(ramp: int) -> tuple[np.ndarray, np.ndarray]:
-        loop = SwitchingController(ctrl["dlqg"], voltage_limiter(cfg), ramp)
-        plan = dict(zip(k_switch, (ctrl["lqg"], ctrl["off"])))
+    def offline(ramps: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The loop switched at k_switch, with these crossfades (0: at once)."""
+        loop = SwitchingController(ctrl["dlqg"], voltage_limiter(cfg), RAMP)
+        plan = dict(zip(k_switch, zip((ctrl["lqg"], ctrl["off"]), ramps)))
 
         def command(k: int, y: np.ndarray) -> np.ndarray:
             if k in plan:
-                loop.switch(plan[k])
+                loop.ramp = plan[k][1]
+                loop.switch(plan[k][0])
             return loop.command(y)[0]
 
         return lockstep_loop(dplant, cfg.control.voltage_limit, n, command, lambda k: xi[k])
 
-    z, V = offline(RAMP)
+    z, V = offline((RAMP, RAMP))
     assert np.max(np.abs(m.z - z)) <= 1e-9 * np.max(np.abs(z))
     assert np.max(np.abs(m.V - V)) <= 1e-9 * np.max(np.abs(V))
     assert not np.any(V[k_switch[1] + RAMP + 2 :])  # off: zero after its crossfade
@@ -153,10 +155,13 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
 
     # One sample's normal change: the 99th percentile of the steady dlqg loop's steps before.
     normal = np.percentile(steps(m.V, k_switch[0] - 400, k_switch[0] + 1), 99)
-    _, V_instant = offline(0)
     across = {k: steps(m.V, k, k + RAMP + 3).max() for k in k_switch}  # applied a sample later
     assert all(a <= normal for a in across.values()), (across, normal)
-    # What the crossfade avoids: the first switch made at once (from the same dlqg loop: the
-    # second one's would start from another) changes the voltages more (1.5-3x, measured).
-    k = k_switch[0]
-    assert steps(V_instant, k, k + RAMP + 3).max() > across[k]
+    # What the crossfade avoids: the switch to off made at once (the loop the same up to it)
+    # drops the voltages to zero in one sample (111-174 V against the crossfade's 43-61 V, two
+    # runs; the switch to lqg made at once is not larger than its crossfade: 87 V against 102 V).
+    k = k_switch[1]
+    _, V_instant = offline((RAMP, 0))
+    instant = steps(V_instant, k, k + RAMP + 3).max()
+    print(f"largest step: steady {normal:.0f} V, crossfades {across}, off at once {instant:.0f} V")
+    assert instant > across[k]

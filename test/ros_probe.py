@@ -82,9 +82,11 @@ def main() -> None:
     executor.add_node(node)
     deadline = time.monotonic() + 30
     # Listening starts once every endpoint is matched (a loaded machine took longer than the
-    # listening time to match the echoed topic's writer: the probe then reported nothing).
+    # listening time to match the echoed topic's writer: the probe then reported nothing); the
+    # topic's reader only when there is something to send (a probe after the controller's kill
+    # waited the whole deadline for one).
     while time.monotonic() < deadline and (
-        pub.get_subscription_count() == 0
+        (args.kinds and pub.get_subscription_count() == 0)
         or (echo is not None and echo.get_publisher_count() == 0)
         or not set(args.wait_for) <= set(last)
     ):

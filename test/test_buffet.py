@@ -249,3 +249,19 @@ def test_spectral_factor_jacobian_equals_central_differences(degree):
         [(log_mag2(theta + h * e) - log_mag2(theta - h * e)) / (2 * h) for e in np.eye(degree)]
     )
     np.testing.assert_allclose(_log_sections_jacobian(theta, degree, s), fd, rtol=1e-6, atol=1e-8)
+
+
+def test_no_filter_pole_is_slower_than_the_band(config):
+    """At 45 m/s the fit left a pole at -0.014 rad/s, 1/220 of the band's bottom (cancelled in
+    the band by a zero, a nearly marginal state that was the closed loop's slowest eigenvalue in
+    the envelope study): every pole of the realised filters (eigenvalues of A_w, not the
+    polynomials) is at the band's bottom or above, and they reproduce the target within 5 %."""
+    cfg = dataclasses.replace(config, aero=dataclasses.replace(config.aero, airspeed=45.0))
+    with cache.disabled():
+        m = build_buffet_model(cfg)
+    poles = np.linalg.eigvals(m.filters.A_w)
+    assert np.all(poles.real < 0)
+    assert np.min(np.abs(poles)) >= 2 * np.pi * cfg.buffet.band_hz[0] * (1 - 1e-9)
+    s = m.spectrum
+    S_ss = _state_space_spectrum(m.filters, s.omega)
+    assert np.sqrt(np.sum(np.abs(S_ss - s.S) ** 2) / np.sum(np.abs(s.S) ** 2)) < 0.05

@@ -505,3 +505,20 @@ def _sampled_loop(config, problem, tuned):
     return discrete_loop(
         dplant, discretize_controller(tuned.controller, dt), config.simulation.delay_samples
     )
+
+
+def test_a_new_model_or_design_schema_recomputes_the_points(study_config, monkeypatch):
+    """A point's cache key holds the schemas of the models and designs it is built from: after
+    a new buffet fit the envelope study reloaded its rows of the old one."""
+    import tail_buffet_ros.control_design.tail_design as tail_design
+    from tail_buffet_ros.study.run import StudyInputs, point_key
+
+    study = parse_study_spec(_spec(axes={"airspeed": {"values": [45.0]}}))
+    inputs = StudyInputs(study_config, None, None)
+    key = point_key(inputs, study, {"airspeed": 45.0})
+    assert point_key(inputs, study, {"airspeed": 45.0}) == key
+    monkeypatch.setattr(tail_design, "UPSTREAM_SCHEMAS", tail_design.UPSTREAM_SCHEMAS + "|x")
+    assert point_key(inputs, study, {"airspeed": 45.0}) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(tail_design, "DESIGN_SCHEMA", "design-x")
+    assert point_key(inputs, study, {"airspeed": 45.0}) != key

@@ -215,6 +215,7 @@ def fit_mode_filter(
     x = omega / w0
     s = 1j * x
     beta, a = fit_spectral_factor(x, np.sum(np.abs(G) ** 2, axis=1), n)
+    a = _poles_in_band(a, float(np.min(x)))
     ref = np.argmax(np.sum(np.abs(G) ** 2, axis=0))
     h_phase = np.angle(np.polyval(beta, s) / np.polyval(a, s))
     G = G * np.exp(1j * (h_phase - np.angle(G[:, ref])))[:, None]
@@ -231,6 +232,20 @@ def fit_mode_filter(
     a = a * w0 ** np.arange(n + 1)  # a(s) = w0^n a~(s / w0), monic
     b = b * w0 ** np.arange(1, n + 1)[None, :]  # b(s) = w0^n b~(s / w0)
     return a, b
+
+
+def _poles_in_band(a: np.ndarray, x_lo: float) -> np.ndarray:
+    """``a`` with every root slower than ``x_lo`` (the band's bottom) moved out to it, its
+    damping kept (the numerators are fitted to the result afterwards). Below the band the fit
+    has no data: a pole it leaves there, with a zero cancelling it in the band, is a nearly
+    marginal state of the plant that no control can move (the default tail at 45 m/s: one at
+    -0.014 rad/s, 1/220 of the band's bottom; the closed loop's slowest eigenvalue then)."""
+    roots = np.roots(a)
+    slow = np.abs(roots) < x_lo
+    if not slow.any():
+        return a
+    roots[slow] *= x_lo / np.abs(roots[slow])
+    return np.real(np.poly(roots))
 
 
 def _rank1_error(H: np.ndarray, G: np.ndarray) -> float:

@@ -24,7 +24,9 @@ from .spectra import CrossSpectrum, synthetic_cross_spectrum
 
 log = logging.getLogger(__name__)
 
-FILTER_SCHEMA = "buffet-filter-2"  # 2: the analytic Jacobian (another local optimum)
+FILTER_SCHEMA = (
+    "buffet-filter-3"  # 2: the analytic Jacobian (another local optimum); 3: poles in band
+)
 
 
 @dataclass(frozen=True)

@@ -104,7 +104,11 @@ def prepare_inputs(study: StudySpec, config: TailConfig) -> StudyInputs:
 
 
 def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) -> str:
-    """The cache key of a point: the whole base config, the point, the options."""
+    """The cache key of a point: the whole base config, the point, the options and the schemas
+    of the models and designs it is computed from (a new buffet fit made the cached rows
+    stale, and they were reused)."""
+    from ..control_design.tail_design import DESIGN_SCHEMA, UPSTREAM_SCHEMAS
+
     names = [f.name for f in dataclasses.fields(inputs.base)]
     salt = json.dumps(
         {
@@ -113,6 +117,7 @@ def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) ->
             "spillover": study.spillover,
             "compare_redesign": study.compare_redesign,
             "schema": POINT_SCHEMA,
+            "models": f"{UPSTREAM_SCHEMAS}|{DESIGN_SCHEMA}",
             "version": __version__,
         },
         sort_keys=True,

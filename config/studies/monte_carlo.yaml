@@ -13,4 +13,4 @@ study:
   seed: 16
   spillover: true
   plots:
-    histograms: [reduction_pct, max_3sigma_voltage, flutter_margin, saturation_fraction]
+    histograms: [reduction_pct, max_3sigma_voltage, flutter_margin, saturation_fraction, gain_margin_db]

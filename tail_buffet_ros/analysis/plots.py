@@ -532,11 +532,14 @@ def plot_layout_pareto(
     return _save(fig, path)
 
 
-#: Titles and colour maps of a design study's heat maps (``tail-buffet study``).
+#: The heat maps of a design study (``tail-buffet study``: heatmaps.png), one per metric: its
+#: title, colour map and limits (None: the data's).
 STUDY_MAPS = {
     "reduction_pct": ("rms reduction at A (%)", "viridis", None),
     "closed_loop_stable": ("closed loop stable (fraction)", "RdYlGn", (0.0, 1.0)),
     "spillover_stable": ("stable with twice the modes (fraction)", "RdYlGn", (0.0, 1.0)),
+    # green above MIL-A-8870C's 6 dB, red towards none
+    "gain_margin_db": ("gain margin (dB; 6 dB: MIL-A-8870C)", "RdYlGn", (0.0, 12.0)),
 }
 
 

@@ -82,6 +82,7 @@ def study_plots(study, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """Heat maps over the spec's two axes, histograms of the Monte Carlo metrics, fixed against
     redesigned (when the rows have both)."""
     from ..analysis.plots import (
+        STUDY_MAPS,
         plot_fixed_vs_redesigned,
         plot_study_heatmaps,
         plot_study_histograms,
@@ -92,10 +93,7 @@ def study_plots(study, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     paths = []
     if study.plots.heatmap_axes is not None and ok:
         x, y = study.plots.heatmap_axes
-        grids = {
-            name: heatmap_grid(ok, x, y, name)
-            for name in ("reduction_pct", "closed_loop_stable", "spillover_stable")
-        }
+        grids = {name: heatmap_grid(ok, x, y, name) for name in STUDY_MAPS}
         paths.append(plot_study_heatmaps(out / "heatmaps.png", x, y, grids))
     if study.samples and ok:
         values = {

@@ -57,6 +57,7 @@ MAX_BACKLOG = 2  # answers to such old samples tolerated after the fault
 ANSWERED_AT_END = 0.8
 MAX_GAP_AT_END_PERIODS = 50
 START_TIMEOUT_S = 60.0
+RESYNC_RAMP = 20  # the controller's resync_ramp_periods default
 
 # DDS over UDPv4 only: without this Fast DDS could move data through shared memory, which the
 # two namespaces share (/dev/shm), and a link cut would not cut it. The suite's own profile
@@ -393,6 +394,19 @@ def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loo
     # the pause was real: no answer came while the controller was stopped
     assert run.commands_logged(run.start_ns + 20_000_000, run.end_ns) == 0
     _check_recovery(run, backlog=True)
+    # Bumpless: from the zeros the plant applied, the voltages ramp in; no step of the applied
+    # voltages over the ramp beyond the 99th percentile of the steady loop's steps before the
+    # pause (the backlog once used the ramp up: 0 V to 600 V in one sample).
+    m, dt_ns = run.rec.monitor, int(1e9 / run.rate_hz)
+    steps = np.abs(np.diff(m.V, axis=0)).max(axis=1)
+    t_stop, t_end = run.first_sample_after(run.start_ns), run.first_sample_after(run.end_ns)
+    stamps = m.stamps_ns[1:]
+    steady = steps[(stamps > t_stop - 1_000_000_000) & (stamps < t_stop - 10 * dt_ns)]
+    ramp = steps[(stamps >= t_end - 5 * dt_ns) & (stamps <= t_end + (RESYNC_RAMP + 10) * dt_ns)]
+    normal = float(np.percentile(steady, 99))
+    print(f"applied-voltage steps: steady 99th percentile {normal:.0f} V, after the pause "
+          f"{ramp.max():.0f} V")  # fmt: skip
+    assert ramp.max() <= normal, (ramp.max(), normal)
 
 
 def test_paused_plant_trips_the_watchdog_and_control_resumes(tmp_path, models, loop_rate):

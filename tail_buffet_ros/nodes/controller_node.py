@@ -378,6 +378,9 @@ class ControllerNode(LifecycleNode):
             self.last_command = self.messages.encode(  # kept for a repeat
                 command, *divmod(key, 10**9), self.session
             )
+            # The resync ramp counts answers: the backlog after a pause (32 samples, stepped
+            # but not answered) used it up, and the first answer went from 0 V to 600 V.
+            self.ramp_left = max(0, self.ramp_left - 1)
         elif not repeat or self.last_command is None:
             return
         self.last_sample = start
@@ -412,8 +415,7 @@ class ControllerNode(LifecycleNode):
         scale = 1.0
         if self.ramp_left > 0:  # bumpless: the plant applied zeros during the gap
             ramp = self.params.resync_ramp_periods
-            scale = (ramp - self.ramp_left + 1) / (ramp + 1)
-            self.ramp_left -= 1
+            scale = (ramp - self.ramp_left + 1) / (ramp + 1)  # advanced per answer (_answer)
         command, limited = self.switcher.command(y, scale)
         self.counts["clamped_commands"] += int(limited)
         return command

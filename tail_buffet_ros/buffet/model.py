@@ -24,9 +24,8 @@ from .spectra import CrossSpectrum, synthetic_cross_spectrum
 
 log = logging.getLogger(__name__)
 
-FILTER_SCHEMA = (
-    "buffet-filter-3"  # 2: the analytic Jacobian (another local optimum); 3: poles in band
-)
+# 2: the analytic Jacobian (another local optimum); 3: no pole below the band
+FILTER_SCHEMA = "buffet-filter-3"
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import math
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
@@ -151,7 +150,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
         spillover_fit_ahead,
         tuned_controller,
     )
-    from ..control_design.tuning import STABILITY_BOUND_GAIN_MARGIN
+    from ..control_design.tuning import STABILITY_BOUND_GAIN_MARGIN_DB as required
 
     cfg = _with_controller(args.tail, args.controller)
     problem = control_problem(cfg)
@@ -169,7 +168,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             "is likely unstable; check it with tail-buffet simulate"
         )
     # A design under the aeroservoelastic gain margin of MIL-A-8870C is reported.
-    gm, required = summary["gain_margin_db"], 20 * math.log10(STABILITY_BOUND_GAIN_MARGIN)
+    gm = summary["gain_margin_db"]
     if summary["closed_loop_stable"] and gm is not None and gm < required:
         warn(
             f"control: the {tuned.controller.name} design's gain margin is {gm:.1f} dB, under "

@@ -230,7 +230,7 @@ def tune(
         return Tuned(*over[0], _by_weight(curve), False, rms_open=rms_open)
     if over is not None and kind.weighted:
         if over[2] is None and margin is not None:
-            keeps = lambda ctrl: margin(plant, ctrl) >= STABILITY_BOUND_GAIN_MARGIN  # noqa: E731
+            keeps = _keeping_margin(margin, plant)
             best = _margin_bounded(attempt, excess, keeps, best, over[1], rhos, kind.warm_start)
         else:
             best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
@@ -244,10 +244,17 @@ def tune(
 #: reduction, 226-590 V, between runs whose FE frequencies differed by 1e-7; a 5.5 dB margin
 #: and a loop pole less damped than any open-loop one). With the margin: 19.7 %, 413 V, 6.7 dB.
 STABILITY_BOUND_GAIN_MARGIN = 2.0
+STABILITY_BOUND_GAIN_MARGIN_DB = 20 * float(np.log10(STABILITY_BOUND_GAIN_MARGIN))
 MARGIN_STEPS = 8  # bisections of log rho between a design with the margin and one without
 #: A tuned design this fraction or more under the voltage limit was bounded by stability (a
 #: voltage-bounded one is within BOUNDARY_TOLERANCE of it).
 STABILITY_BOUND_SLACK = 10 * BOUNDARY_TOLERANCE
+
+
+def _keeping_margin(margin, plant: Plant) -> Callable[[Controller], bool]:
+    """Whether a controller keeps :data:`STABILITY_BOUND_GAIN_MARGIN` on ``plant``, by
+    ``margin`` (plant, controller) -> upper gain margin."""
+    return lambda ctrl: margin(plant, ctrl) >= STABILITY_BOUND_GAIN_MARGIN
 
 
 def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) -> tuple:
@@ -266,14 +273,14 @@ def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) ->
         start = best[0].K if warm_start else None
         for rho in np.sort(rhos[rhos > best[0].rho]):  # lighter and lighter
             x_hi, t = np.log(lo[0].rho), attempt(float(rho), start)
-            if t is not None and ok(t):
+            if ok(t):
                 lo = t
                 break
             lo = t if t is not None else lo
         else:
             warn(
                 f"control: no {best[0].name} design on control.rho_grid keeps a "
-                f"{20 * np.log10(STABILITY_BOUND_GAIN_MARGIN):.0f} dB gain margin; the one "
+                f"{STABILITY_BOUND_GAIN_MARGIN_DB:.0f} dB gain margin; the one "
                 f"chosen (rho = {best[0].rho:.3g}) is near its stability edge"
             )
             return best
@@ -281,7 +288,7 @@ def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) ->
     for _ in range(MARGIN_STEPS):
         x = 0.5 * (x_lo + x_hi)
         t = attempt(float(np.exp(x)), lo[0].K if warm_start else None)
-        if t is not None and ok(t) and t[2] >= lo[2]:
+        if ok(t) and t[2] >= lo[2]:
             lo, x_lo = t, x
         else:
             x_hi = x
@@ -289,7 +296,7 @@ def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) ->
         "control: %s: stability bounds the control before the voltage limit; tuned to a "
         "%.0f dB gain margin at rho = %.3g",
         lo[0].name,
-        20 * np.log10(STABILITY_BOUND_GAIN_MARGIN),
+        STABILITY_BOUND_GAIN_MARGIN_DB,
         lo[0].rho,
     )
     return lo
@@ -438,7 +445,7 @@ def spend_budgets(
         margin is not None
         and tuned.stats.max_3sigma_V < (1 - STABILITY_BOUND_SLACK) * voltage_limit
     ):
-        keeps = lambda c: margin(plant, c) >= STABILITY_BOUND_GAIN_MARGIN  # noqa: E731
+        keeps = _keeping_margin(margin, plant)
     scale = np.ones(plant.B_u.shape[1])
     best, current = tuned, (ctrl, tuned.stats, tuned.reduction)
     for step in range(BUDGET_STEPS):

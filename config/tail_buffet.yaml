@@ -154,8 +154,10 @@ buffet:
 control:
   # suboptimal (the paper's), sof, lqg (continuous design), dlqg (the LQG of the sampled loop
   # with its one-sample delay: on a large layout 79 % where the sampled continuous LQG gave 49 %),
-  # lqr (full state), off
-  controller: dlqg
+  # rdlqg (the dlqg made robust over `uncertainty` below: this tail's flagship), lqr (full
+  # state), off. Every design is held to `requirements` below: the dlqg keeps them only at
+  # 40 % (its voltage-limited design, 62 %, has a 3.3 dB gain margin), the rdlqg at 60 %.
+  controller: rdlqg
   # per_patch: R = rho diag(s), every patch's 3-sigma budget spent (this tail: 62.4 % rms
   # reduction at A against 53.2 % with one weight for all, R = rho I: shared).
   voltage_budgets: per_patch
@@ -170,6 +172,26 @@ control:
   # of the largest (0: full order). Default tail: 24 of 72 states, the same rms within 0.1 %.
   lqg_hsv_tolerance: 1.0e-4
   rho_grid: {min: 1.0e-13, max: 1.0e-6, n: 22}
+  # What a design must keep besides the voltage limit, on the sampled loop that runs: the margins
+  # of a flight system (MIL-F-9490D, MIL-A-8870C) and stability over the uncertainty set's
+  # corners with the retained and with twice the modes. enforce: the tuner takes lighter control
+  # until they hold (false: only reported).
+  requirements:
+    gain_margin_db: 6.0          # common-mode (every patch at once), each way
+    disk_margin_db: 6.0          # simultaneous disk margin at the plant input (+-36.9 deg)
+    loop_gain_margin_db: 6.0     # loop-at-a-time disk margins at the plant input
+    loop_phase_margin_deg: 45.0
+    max_spectral_radius: 0.999   # of the sampled loop, at every corner of the set
+    enforce: true
+  # The rdlqg: its Kalman filter carries the state-dependent noise of these parameters' errors
+  # (rms over the uncertainty set, persistence correlation_time_s), and its cost weights the
+  # voltages below shaping_hz (a first-order low-pass) shaping_weight times more: the
+  # quasi-static loop, which the velocity sensors cannot see, limited the dlqg's margins.
+  robust:
+    correlation_time_s: 0.15
+    parameters: [stiffness_scale]
+    shaping_hz: 1.0
+    shaping_weight: 6.0
 
 simulation:
   rate_hz: 1000.0            # controller and plant sample rate
@@ -180,3 +202,15 @@ simulation:
   # Twin tails (tail-buffet sil --tails left,right): the coherence of the two fins' buffet
   # loads, at every frequency; 0: independent, 1: the same load (one vortex on both fins).
   fin_coherence: 0.0
+
+# The model errors a design must tolerate (factors on the nominal model, each range holding 1):
+# the tuner holds every design to control.requirements at the corners of stiffness, damping,
+# actuator and airspeed; `tail-buffet clearance` checks it over the whole set and the envelope.
+uncertainty:
+  stiffness_scale: [0.9, 1.1]    # modal stiffness: natural frequencies -5 % to +5 %
+  damping_scale: [0.7, 1.3]      # structural damping ratios
+  actuator_scale: [0.7, 1.4]     # every patch at once (piezo batch, temperature, bond)
+  patch_scale: [0.9, 1.1]        # each patch on its own, on top
+  sensor_scale: [0.95, 1.05]     # each velocity sensor's gain on its own
+  airspeed_scale: [0.9, 1.1]     # 45-55 m/s
+  spillover_factor: 2            # the spillover plant: twice the retained modes

@@ -268,6 +268,40 @@ def plot_tradeoff(
     return _save(fig, path)
 
 
+def plot_margins(
+    path: Path, curves, alpha_required: float, mode_hz: np.ndarray, name: str
+) -> Path:
+    """The sampled loop's input sensitivity sigma_max(S_i) and complementary sensitivity
+    sigma_max(T_i) over frequency, and the simultaneous disk size alpha(f) with its least value
+    (the disk margin) and the requirement marked (``simulation.margins.SensitivityCurves``)."""
+    plt = _pyplot()
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7.5, 6.2), sharex=True)
+    f = curves.freq_hz
+    ax.semilogx(f, 20 * np.log10(curves.S_max), label="sigma_max(S_i), input sensitivity")
+    ax.semilogx(f, 20 * np.log10(curves.T_max), label="sigma_max(T_i), complementary")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_ylabel("dB")
+    ax.set_title(f"{name}: sampled loop broken at the actuators", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    i = int(np.argmin(curves.alpha))
+    a = curves.alpha[i]
+    gm = 20 * np.log10((1 + a / 2) / (1 - a / 2)) if a < 2 else np.inf
+    bx.semilogx(f, curves.alpha, color="C2", label="alpha(f) = 1 / mu(S_i - I/2)")
+    bx.plot(f[i], a, "o", color="C3", label=f"disk margin {a:.3f}: +-{gm:.1f} dB at {f[i]:.3g} Hz")
+    req_db = 20 * np.log10((1 + alpha_required / 2) / (1 - alpha_required / 2))
+    bx.axhline(alpha_required, color="k", ls="--", lw=0.8, label=f"required {req_db:.0f} dB")
+    for fm in mode_hz:
+        for axis in (ax, bx):
+            axis.axvline(fm, color="0.7", lw=0.6, ls=":")
+    bx.set_ylim(0, max(2.5, float(np.percentile(curves.alpha, 5)) * 1.2))
+    bx.set_xlabel("frequency (Hz); dotted: retained natural frequencies")
+    bx.set_ylabel("simultaneous disk size")
+    bx.legend(fontsize=8, loc="upper right")
+    bx.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
 def plot_displacement(
     path: Path, t: np.ndarray, open_loop: np.ndarray, closed_loop: np.ndarray
 ) -> Path:

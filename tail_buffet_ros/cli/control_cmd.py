@@ -129,6 +129,7 @@ def design_summary(cfg: TailConfig, problem: ControlProblem, tuned: Tuned) -> di
         "max_3sigma_voltage": tuned.stats.max_3sigma_V,
         "patch_3sigma_voltages": [round(float(three_sigma(v)), 1) for v in tuned.stats.rms_V],
         "r_scale": None if tuned.controller.r_scale is None else tuned.controller.r_scale.tolist(),
+        "bound": tuned.bound,
         "shared_weight_reduction_pct": (
             None if tuned.shared_reduction is None else 100 * tuned.shared_reduction
         ),
@@ -146,16 +147,14 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
     """Tune the controller, report it, export it."""
     from ..control_design.tail_design import (
         control_problem,
+        requirement_check,
         spillover_check,
-        spillover_fit_ahead,
         tuned_controller,
     )
-    from ..control_design.tuning import STABILITY_BOUND_GAIN_MARGIN_DB as required
 
     cfg = _with_controller(args.tail, args.controller)
     problem = control_problem(cfg)
-    with spillover_fit_ahead(cfg):  # on the second core: a cold design takes that much less
-        tuned = tuned_controller(cfg, problem)
+    tuned = tuned_controller(cfg, problem)  # the spillover fit on the second core meanwhile
     summary = design_summary(cfg, problem, tuned)
     # The sampled loop adds its command delay and, through the hold, half a sample more.
     delay_s = (cfg.simulation.delay_samples + 0.5) / cfg.simulation.rate_hz
@@ -167,21 +166,46 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             f"({1e3 * delay_s:g} ms: simulation.delay_samples and the hold): the loop that runs "
             "is likely unstable; check it with tail-buffet simulate"
         )
-    # A design under the aeroservoelastic gain margin of MIL-A-8870C is reported.
-    gm = summary["gain_margin_db"]
-    if summary["closed_loop_stable"] and gm is not None and gm < required:
-        warn(
-            f"control: the {tuned.controller.name} design's gain margin is {gm:.1f} dB, under "
-            f"the {required:.0f} dB of MIL-A-8870C: its loop goes unstable with the actuators "
-            f"{100 * (10 ** (gm / 20) - 1):.0f} % more effective than modelled"
+    if not tuned.controller.full_state:
+        summary["requirements"] = report = requirement_check(cfg, problem).report(
+            tuned.controller
         )
+        if not report["met"]:
+            warn(
+                f"control: the {tuned.controller.name} design misses control.requirements: "
+                + "; ".join(report["failed"])
+            )
     summary["spillover"] = spillover_check(cfg, tuned)
     if args.export is not None:
         summary["export"] = str(export_design(args.export, cfg, problem, tuned))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        summary["artifacts"] = [str(tradeoff_plot(args.out, cfg, problem))]
+        summary["artifacts"] = [
+            str(tradeoff_plot(args.out, cfg, problem)),
+            str(margin_plot(args.out, cfg, problem, tuned)),
+        ]
     return summary
+
+
+def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tuned) -> Path:
+    """The input sensitivity and complementary sensitivity of the design's sampled loop over
+    frequency, with the simultaneous disk margin and the requirement marked."""
+    import numpy as np
+
+    from ..analysis.plots import plot_margins
+    from ..control_design.tail_design import design_margins
+    from ..simulation.margins import frequency_grid, margin_alpha
+
+    margins = design_margins(cfg)
+    f = frequency_grid(margins.dt, n=800)
+    curves = margins.sensitivity_curves(problem.plant, tuned.controller, f)
+    return plot_margins(
+        out / "margins.png",
+        curves,
+        margin_alpha(cfg.control.requirements.disk_margin_db),
+        np.asarray(problem.plant.freq_hz),
+        tuned.controller.name,
+    )
 
 
 def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
@@ -216,16 +240,14 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
         control_problem,
         loop_margins,
         spillover_check,
-        spillover_fit_ahead,
         tuned_controller,
     )
     from ..simulation.open_closed import compare_loops
 
     problem = control_problem(cfg)
-    with spillover_fit_ahead(cfg):
-        tuned = tuned_controller(cfg, problem)
-        off = tuned_controller(cfg, problem, "off")
-        c = compare_loops(cfg, problem, off, tuned, duration, seed)
+    tuned = tuned_controller(cfg, problem)
+    off = tuned_controller(cfg, problem, "off")
+    c = compare_loops(cfg, problem, off, tuned, duration, seed)
     closed = c.runs["closed"]
     summary: dict[str, Any] = {
         "controller": tuned.controller.name,

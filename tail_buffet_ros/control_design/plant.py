@@ -42,10 +42,12 @@ class Plant:
         return self.A.shape[0]
 
 
-def build_plant(aero: AeroModel, buffet: BuffetModel) -> Plant:
+def build_plant(aero: AeroModel, buffet: BuffetModel, airspeed: float | None = None) -> Plant:
     """Eqs. (54)-(58) from the aeroelastic and buffet models of one tail, at its configured
-    airspeed (the buffet spectrum is the airspeed's too: another airspeed is another config)."""
-    sys = aero.system()
+    airspeed or at ``airspeed`` (the aeroelastic part only: the buffet load stays the one it
+    was built for, which leaves the loop's stability unchanged, the buffet states being driven
+    by nothing the loop feeds back)."""
+    sys = aero.system(airspeed)
     n = aero.modal.n_modes
     phi_k, _ = aero.structure.mode_shapes_at(buffet.spectrum.points[:, :2], n)
     n_a, n_w = sys.A.shape[0], buffet.n_states

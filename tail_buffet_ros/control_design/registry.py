@@ -33,6 +33,8 @@ class ControllerKind:
     weighted: bool = True
     #: Designed for the sampled loop only (needs its ``Sampling``).
     sampled_only: bool = False
+    #: Designed for the tail's uncertainty set (needs ``synthesis.RobustWeights``).
+    robust: bool = False
 
     @property
     def design(self) -> Callable:
@@ -60,6 +62,13 @@ CONTROLLERS: dict[str, ControllerKind] = {
             "discrete LQG of the sampled loop with its delay",
             "discrete_lqg_controller",
             sampled_only=True,
+        ),
+        ControllerKind(
+            "rdlqg",
+            "robust discrete LQG: dlqg with a sensitivity-weighted filter and shaped cost",
+            "robust_discrete_lqg_controller",
+            sampled_only=True,
+            robust=True,
         ),
         ControllerKind(
             "lqr",

@@ -23,6 +23,15 @@ J = E[x^T Q x + V^T R V] under the plant's unit white-noise buffet input, with Q
   filtered (current-measurement) form with the discrete LQR gain. Full order. A continuous design
   sampled with a one-sample delay at 1 kHz goes unstable at far lighter weights (one large
   layout: 49 % against 83 % for the continuous loop): this one is optimal for the loop as run.
+- ``rdlqg``: the robust discrete LQG, the ``dlqg`` made to keep its margins over the tail's
+  uncertainty set (:func:`robust_discrete_lqg_controller`): its Kalman filter carries the
+  state-dependent noise of the uncertain parameters (the maximum-entropy / multiplicative-noise
+  LQG of D. C. Hyland, ACC 1982, and D. S. Bernstein and S. W. Greeley, IEEE TAC 31, 1986, after
+  W. M. Wonham, SIAM J. Control 5, 1967; the "sensitivity-weighted LQG" that S. C. O. Grocott,
+  J. P. How and D. W. Miller, J. Guid. Control Dyn. 20, 1997, applied to uncertain structural
+  modes), and its cost weights the voltages' low-frequency part (a frequency-shaped cost,
+  N. K. Gupta, J. Guid. Control 3, 1980; B. D. O. Anderson and J. B. Moore, Optimal Control,
+  1989, ch. 9), which the velocity sensors cannot see.
 - ``lqr``: full-state feedback, the bound that no output feedback can beat; with a
   ``Sampling``, the discrete LQR of the sampled loop (the held voltage as a controller state).
 - ``off``: no control.
@@ -49,15 +58,16 @@ from .registry import controller_kind
 
 log = logging.getLogger(__name__)
 
-#: Filter gains by (ids of the plant's A, B_u, B_w, C_y; what else defines them) -> (those arrays,
-#: gain): a Kalman filter does not depend on rho, and the tuner designs tens of controllers on
-#: one plant. The stored arrays keep their ids from being reused; a few plants are kept.
-_FILTER_GAINS: dict[tuple, tuple[tuple, np.ndarray]] = {}
+#: Per-plant results by (ids of the plant's A, B_u, B_w, C_y; what else defines them) -> (those
+#: arrays, result): a Kalman filter does not depend on rho, and the tuner designs tens of
+#: controllers on one plant. The stored arrays keep their ids from being reused; a few are kept.
+_FILTER_GAINS: dict[tuple, tuple[tuple, object]] = {}
 _FILTER_PLANTS = 8
 
 
-def _filter_gain(plant: Plant, key: tuple, solve) -> np.ndarray:
-    """``solve()``'s filter gain of ``plant``, solved once per plant and ``key``."""
+def _filter_gain(plant: Plant, key: tuple, solve):
+    """``solve()`` of ``plant`` (a filter gain, a model's derivatives), once per plant and
+    ``key``."""
     arrays = (plant.A, plant.B_u, plant.B_w, plant.C_y)
     k = (*map(id, arrays), *key)
     hit = _FILTER_GAINS.get(k)
@@ -391,6 +401,131 @@ def discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Contro
     )
 
 
+@dataclass(frozen=True, eq=False)
+class RobustWeights:
+    """What the robust discrete LQG needs beyond the dlqg's (:func:`robust_discrete_lqg_controller`):
+    the uncertain parameters' directions dA/ds of the continuous plant with their rms errors
+    over the set, the per-patch gains' rms error, the errors' persistence tau (s), and the
+    frequency-shaped control weight (corner, Hz; weight relative to R)."""
+
+    directions: tuple[tuple[np.ndarray, float], ...] = ()
+    patch_error: float = 0.0
+    correlation_time: float = 0.15
+    shaping_hz: float = 1.0
+    shaping_weight: float = 0.0
+    iterations: int = 3  # redesigns with the last design's own state covariance
+
+
+def _model_derivatives(plant: Plant, dA: np.ndarray, dt: float) -> np.ndarray:
+    """d/ds of the sampled plant's [Phi, Gamma] for A + s dA: the upper right block of the
+    exponential of [[M, dM], [0, M]] dt with M = [[A, B_u], [0, 0]] (the ZOH's augmented matrix;
+    R. M. Wilcox, J. Math. Phys. 8, 1967), exact where a finite difference would lose digits."""
+    n, m = plant.B_u.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = plant.A, plant.B_u
+    dM = np.zeros_like(M)
+    dM[:n, :n] = dA
+    E = scipy.linalg.expm(np.block([[M, dM], [np.zeros_like(M), M]]) * dt)
+    return E[:n, n + m : 2 * n + m + m]
+
+
+def _model_covariance(A, B, C, Qw, Rv, ctrl: "Controller") -> np.ndarray:
+    """Stationary covariance of the design model's state z (z+ = A z + B V + w, y = C z + v)
+    in closed loop with ``ctrl`` (x_c+ = A_c x_c + B_c y, V = C_c x_c + D_c y), by the
+    discrete Lyapunov equation."""
+    N, nc = A.shape[0], ctrl.Ac.shape[0]
+    Phi = np.block([[A + B @ ctrl.Dc @ C, B @ ctrl.Cc], [ctrl.Bc @ C, ctrl.Ac]])
+    G = np.block([[np.eye(N), B @ ctrl.Dc], [np.zeros((nc, N)), ctrl.Bc]])
+    W = G @ scipy.linalg.block_diag(Qw, Rv) @ G.T
+    if np.max(np.abs(np.linalg.eigvals(Phi))) >= 1.0:
+        raise np.linalg.LinAlgError("rdlqg: a design of the iteration does not stabilise its model")
+    X = scipy.linalg.solve_discrete_lyapunov(Phi, 0.5 * (W + W.T))[:N, :N]
+    return 0.5 * (X + X.T)
+
+
+def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Controller:
+    """The robust discrete LQG (module docstring) on :func:`_delayed_model`'s model
+    z = [x_k; V_k-1]:
+
+    - **Frequency-shaped cost**: J = sum z_A^2 + V^T R V + w^T (c R) w with w the voltages'
+      first-order low-pass at ``shaping_hz`` (w_k+1 = a w_k + (1 - a) V_k, a = exp(-2 pi f dt)),
+      a controller state it knows exactly: the quasi-static loop, which velocity sensors do not
+      see and which limited the dlqg's margins (a pole pair at 0.8 Hz), costs c R more.
+    - **Sensitivity-weighted filter**: for each uncertain parameter s_i of rms error sigma_i
+      over the set, the model error (dF/ds_i) z delta_i, with F = [Phi, Gamma] and delta_i white
+      of intensity 2 sigma_i^2 tau (an error of persistence tau), is process noise of covariance
+      (2 sigma_i^2 tau / dt) (dF/ds_i) X (dF/ds_i)^T per sample, X the design's own state
+      covariance (the per-patch gains: Gamma diag(X_VV) Gamma^T); the filter then trusts the
+      model's modes no more than the set warrants. X depends on the design: it starts from the
+      shaped design with the nominal filter and is updated ``iterations`` times.
+
+    ``options.robust`` None: no shaping, no state-dependent noise (the ``dlqg``, augmented)."""
+    weights_ = options.robust or RobustWeights()
+    sampling, sensor_noise = options.sampling, options.sensor_noise
+    A, B, Qw, Q = _delayed_model(plant, sampling)
+    n, N, m = plant.n_states, A.shape[0], B.shape[1]
+    dt = sampling.dt
+    _, R = weights(plant, rho)
+    # The shaping state w (m): a controller state, noise-free, weighted by c R.
+    a = float(np.exp(-2 * np.pi * weights_.shaping_hz * dt))
+    Aa = scipy.linalg.block_diag(A, a * np.eye(m))
+    Ba = np.vstack([B, (1 - a) * np.eye(m)])
+    Qa = scipy.linalg.block_diag(Q, weights_.shaping_weight * R)
+    K = _dlqr(Aa, Ba, Qa, R)
+    C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], N - n))])
+    Ca = np.hstack([C, np.zeros((C.shape[0], m))])
+    Rv = (sensor_noise / dt) * np.eye(C.shape[0])
+    Phi, Gamma, _ = plant_dynamics(plant, dt)
+    delay = bool(sampling.delay_samples)
+
+    def derivative(dA: np.ndarray) -> np.ndarray:
+        dF = _model_derivatives(plant, dA, dt)  # d[Phi, Gamma] / ds
+        D = np.zeros((N, N))
+        if delay:
+            D[:n, :] = dF
+        else:  # z = x: Gamma multiplies V_k, the controller's own output, not a state
+            D[:n, :n] = dF[:, :n]
+        return D
+
+    terms = [
+        (_filter_gain(plant, ("rdlqg-dF", id(dA), dt, delay), lambda: derivative(dA)), sigma)
+        for dA, sigma in weights_.directions
+    ]
+
+    def controller(X: np.ndarray | None) -> Controller:
+        Qf = Qw.copy()
+        if X is not None:
+            scale = 2 * weights_.correlation_time / dt
+            for D, sigma in terms:
+                Qf += scale * sigma**2 * D @ X @ D.T
+            if weights_.patch_error and delay:
+                Qf[:n, :n] += (
+                    scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
+                )
+        Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((m, m)))
+        P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, Qf_a, Rv)
+        M = np.linalg.solve(Ca @ P @ Ca.T + Rv, Ca @ P).T
+        closed = Aa - Ba @ K
+        filtered = np.eye(Aa.shape[0]) - M @ Ca
+        return Controller(
+            name="rdlqg",
+            Ac=closed @ filtered,
+            Bc=closed @ M,
+            Cc=-K @ filtered,
+            Dc=-K @ M,
+            rho=rho,
+            Hc=Ba,
+            dt=dt,
+        )
+
+    ctrl = controller(None)
+    if not terms and not weights_.patch_error:
+        return ctrl
+    for _ in range(weights_.iterations):
+        ctrl = controller(_model_covariance(A, B, C, Qw, Rv, ctrl))
+    return ctrl
+
+
 @dataclass(frozen=True)
 class DesignOptions:
     """What a design function may use beyond the plant and the weight."""
@@ -399,6 +534,7 @@ class DesignOptions:
     start: np.ndarray | None = None  # warm start (``ControllerKind.warm_start``): a gain
     hsv_tolerance: float = 0.0  # lqg: balanced truncation (relative Hankel singular value)
     sampling: Sampling | None = None  # the loop the design is for
+    robust: RobustWeights | None = None  # rdlqg: its robustness weights
 
 
 def design(
@@ -410,15 +546,17 @@ def design(
     hsv_tolerance: float = 0.0,
     r_scale: np.ndarray | None = None,
     sampling: Sampling | None = None,
+    robust: RobustWeights | None = None,
 ) -> Controller:
     """One controller of :data:`registry.CONTROLLERS` at weight ``rho`` (R = rho I, or
     rho diag(r_scale) with per-patch budgets); ``start``: a warm-start gain; ``sampling``: the
     loop it will run in (needed by the sampled-only designs; ``lqr`` is then the discrete
-    bound)."""
+    bound); ``robust``: the robust design's weights (``rdlqg``; none: those of a nominal
+    model, no shaping)."""
     kind = controller_kind(name)
     if kind.sampled_only and sampling is None:
         raise ValueError(f"controller {name!r} is designed for a sampled loop; give sampling")
-    options = DesignOptions(sensor_noise, start, hsv_tolerance, sampling)
+    options = DesignOptions(sensor_noise, start, hsv_tolerance, sampling, robust)
     if r_scale is None or not kind.weighted:
         return kind.design(plant, rho, options)
     ctrl = kind.design(plant, rho * np.asarray(r_scale), options)

@@ -19,13 +19,16 @@ from ..parallel import in_background
 from ..config.tail import TailConfig, section_hash
 from ..quality import warn
 from ..simulation.integrate import SampledEvaluation
+from ..simulation.margins import SampledMargins, gain_db
 from ..structure.fe_model import FE_SCHEMA
 from ..structure.modal import Structure
 from .performance import close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
 from .registry import controller_kind
-from .synthesis import Controller, Sampling, design
-from .tuning import Tuned, spend_budgets, tune
+from .requirements import RequirementCheck
+from .synthesis import Controller, RobustWeights, Sampling, design
+from .tuning import Tuned, hold_to, spend_budgets, tune
+from .uncertainty import config_errors, parameter_directions
 
 log = logging.getLogger(__name__)
 
@@ -68,9 +71,11 @@ DESIGN_SECTIONS = (
     "aero",
     "buffet",
     "control",
+    "uncertainty",
 )
-DESIGN_SCHEMA = "design-7"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
-# 6: the root-finding tuner; 7: a gain margin where stability bounds the control
+DESIGN_SCHEMA = "design-8"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
+# 6: the root-finding tuner; 7: a gain margin where stability bounds the control; 8: held to
+# control.requirements over the uncertainty set, what bounds it (Tuned.bound)
 #: The schemas of the models a design is tuned on: a change of how one is computed (a new fit)
 #: changes the design too, though no config section does.
 UPSTREAM_SCHEMAS = "|".join((FE_SCHEMA, GAF_SCHEMA, RFA_SCHEMA, FILTER_SCHEMA))
@@ -88,6 +93,42 @@ def design_evaluation(config: TailConfig) -> SampledEvaluation:
     sensors' noise ``control.sensor_noise``)."""
     s = design_sampling(config)
     return SampledEvaluation(s.dt, s.delay_samples, config.control.sensor_noise)
+
+
+def design_margins(config: TailConfig) -> SampledMargins:
+    """The margins of designs on the sampled loop that runs (:func:`design_sampling`)."""
+    s = design_sampling(config)
+    return SampledMargins(s.dt, s.delay_samples)
+
+
+def robust_weights(config: TailConfig, problem: ControlProblem) -> RobustWeights:
+    """The robust design's weights (``control.robust``) for ``problem``'s plant: the directions
+    of the parameters it names, with their rms errors over ``uncertainty``."""
+    r = config.control.robust
+    errors = config_errors(config)
+    dirs = parameter_directions(problem.aero, problem.buffet, problem.plant)
+    return RobustWeights(
+        directions=tuple((dirs[p], errors[p]) for p in r.parameters if p in dirs),
+        patch_error=errors["patch_scale"] if "patch_scale" in r.parameters else 0.0,
+        correlation_time=r.correlation_time_s,
+        shaping_hz=r.shaping_hz,
+        shaping_weight=r.shaping_weight,
+    )
+
+
+def requirement_check(config: TailConfig, problem: ControlProblem) -> RequirementCheck:
+    """The requirements of ``config`` for designs on ``problem`` (with its spillover plant, built
+    when first needed)."""
+    n_big, skipped = spillover_modes(config, False, config.uncertainty.spillover_factor)
+    factor = config.uncertainty.spillover_factor
+    spill = None
+    if factor > 1 and not skipped:
+        structure = problem.aero.structure
+
+        def spill():
+            return control_problem(config, n_modes=n_big, structure=structure)
+
+    return RequirementCheck(config, problem, spill)
 
 
 def design_key(config: TailConfig, problem: ControlProblem, name: str) -> str:
@@ -123,33 +164,41 @@ def tuned_controller(
         st, rms_open = evaluate(problem.plant, ctrl), evaluate(problem.plant, off).rms_A
         return Tuned(ctrl, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
     key = design_key(config, problem, name)
+    margins = design_margins(config)
 
     def build() -> Tuned:
         rms_open = evaluate(problem.plant, off).rms_A
-        tuned = tune(
-            problem.plant,
-            name,
-            c.voltage_limit,
-            c.rho_grid.values(),
-            c.sensor_noise,
-            rms_open,
+        kw = dict(
             hsv_tolerance=c.lqg_hsv_tolerance,
             evaluate=evaluate,
             sampling=design_sampling(config),
-            beyond=TRADEOFF_BEYOND,
-            margin=evaluate.gain_margin,
+            margin=margins.gain_margin,
+            robust=robust_weights(config, problem) if controller_kind(name).robust else None,
         )
-        if c.voltage_budgets == "per_patch":
-            tuned = spend_budgets(
+        with spillover_fit_ahead(config, name):  # needed by the requirements, on the 2nd core
+            tuned = tune(
                 problem.plant,
-                tuned,
+                name,
                 c.voltage_limit,
+                c.rho_grid.values(),
                 c.sensor_noise,
                 rms_open,
-                hsv_tolerance=c.lqg_hsv_tolerance,
-                evaluate=evaluate,
-                sampling=design_sampling(config),
-                margin=evaluate.gain_margin,
+                beyond=TRADEOFF_BEYOND,
+                **kw,
+            )
+            if c.voltage_budgets == "per_patch":
+                tuned = spend_budgets(
+                    problem.plant, tuned, c.voltage_limit, c.sensor_noise, rms_open, **kw
+                )
+        if c.requirements.enforce and not controller_kind(name).full_state:
+            del kw["margin"]
+            tuned = hold_to(
+                problem.plant,
+                tuned,
+                requirement_check(config, problem),
+                rms_open,
+                sensor_noise=c.sensor_noise,
+                **kw,
             )
         log.info(
             "control: %s tuned at rho = %.3g: rms reduction %.1f %%, 3 sigma voltage %.0f V%s",
@@ -173,6 +222,12 @@ def _checked(tuned: Tuned, voltage_limit: float) -> Tuned:
             f"control: no {ctrl.name} design on control.rho_grid kept 3 sigma of every patch "
             f"voltage within {voltage_limit:g} V (3 sigma {tuned.stats.max_3sigma_V:.0f} V): "
             "the commands will be clipped often; widen control.rho_grid"
+        )
+    if tuned.bound == "unmet":
+        warn(
+            f"control: no {ctrl.name} design on control.rho_grid meets control.requirements "
+            "(margins and stability over the uncertainty set); the lightest tried is shown: see "
+            "requirements.failed in the design report"
         )
     if ctrl.name == "lqg" and ctrl.Hc is None:
         warn(
@@ -200,18 +255,29 @@ def loop_eigenvalues(config: TailConfig, plant: Plant, controller: Controller) -
 
 def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> dict[str, object]:
     """Closed-loop stability, the largest real part, the delay margin of a design (a
-    discrete-time design has its loop's delay built in: no margin computed, None) and the
-    upper gain margin (dB) of the sampled loop that runs (None: unstable; inf: beyond 40 dB)."""
-    lam = loop_eigenvalues(config, problem.plant, tuned.controller)
-    continuous_design = tuned.controller.dt is None
-    g = design_evaluation(config).gain_margin(problem.plant, tuned.controller)
+    discrete-time design has its loop's delay built in: no margin computed, None), and the
+    sampled loop's margins (``simulation.margins``): common-mode gain margins in dB, upper
+    (None: unstable; inf: beyond 40 dB) and lower (None: none, stable down to zero
+    effectiveness), and the disk margins at the plant input and the sensor output
+    (None: unstable)."""
+    ctrl = tuned.controller
+    lam = loop_eigenvalues(config, problem.plant, ctrl)
+    margins = design_margins(config)
+    lo, hi = margins.gain_margins(problem.plant, ctrl)
+    stable = not np.isnan(hi)
+    modal = problem.aero.modal
+    disk = (
+        margins.disk_margins(problem.plant, ctrl).summary(modal.patch_names, modal.sensor_names)
+        if stable
+        else None
+    )
     return {
         "closed_loop_stable": bool(np.all(lam.real < 0)),
         "max_real_eigenvalue": float(np.max(lam.real)),
-        "delay_margin_s": (
-            delay_margin(problem.plant, tuned.controller) if continuous_design else None
-        ),
-        "gain_margin_db": None if np.isnan(g) else float(20 * np.log10(g)),
+        "delay_margin_s": (delay_margin(problem.plant, ctrl) if ctrl.dt is None else None),
+        "gain_margin_db": gain_db(hi),
+        "lower_gain_margin_db": gain_db(lo) if stable and lo > 0 else None,
+        "disk_margins": disk,
     }
 
 

@@ -71,6 +71,10 @@ class Tuned:
     feasible: bool = True
     shared_reduction: float | None = None  # with per-patch budgets: the shared weight's
     rms_open: float | None = None  # the open-loop rms at A of the loop that judged it
+    #: What ended the control: ``voltage`` (the limit), ``stability`` (the 6 dB rule of
+    #: :func:`_margin_bounded`), ``requirements`` (:func:`hold_to`), ``unmet`` (no design on
+    #: the grid meets the requirements: the lightest shown), or ``none`` (nothing tuned).
+    bound: str = "voltage"
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The design, its statistics and its sweep as named arrays (the cache's entry)."""
@@ -95,6 +99,7 @@ class Tuned:
             "reduction": np.array(self.reduction),
             "feasible": np.array(self.feasible),
             "rms_open": np.array(self.rms_open),
+            "bound": np.array(self.bound),
             "curve": np.array(
                 [[p.rho, p.stable, p.reduction, p.max_rms_V] for p in self.curve]
             ).reshape(-1, 4),
@@ -127,6 +132,7 @@ class Tuned:
             bool(a["feasible"]),
             None if np.isnan(shared) else shared,
             float(a["rms_open"]),
+            str(a["bound"]),
         )
 
 
@@ -173,6 +179,7 @@ def tune(
     sampling: Sampling | None = None,
     beyond: int = 0,
     margin: Callable[[Plant, Controller], float] | None = None,
+    robust=None,
 ) -> Tuned:
     """The feasible design of ``rho_grid``'s range with the largest reduction, each design
     judged by ``evaluate`` against ``rms_open`` (the same loop's open-loop rms at A);
@@ -192,7 +199,9 @@ def tune(
     the edge of stability itself is no design to fly.
     """
     kind = controller_kind(name)
-    kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
+    kw = dict(
+        sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling, robust=robust
+    )
     curve: list[TradeoffPoint] = []
 
     def attempt(rho: float, start: np.ndarray | None = None) -> tuple | None:
@@ -228,13 +237,15 @@ def tune(
         if over[0] is None:
             raise ValueError(f"controller {name!r}: the design failed at the lightest weight")
         return Tuned(*over[0], _by_weight(curve), False, rms_open=rms_open)
+    bound = "voltage"
     if over is not None and kind.weighted:
         if over[2] is None and margin is not None:
             keeps = _keeping_margin(margin, plant)
             best = _margin_bounded(attempt, excess, keeps, best, over[1], rhos, kind.warm_start)
+            bound = "stability"
         else:
             best = _refined(attempt, excess, best, over, tolerance, kind.warm_start)
-    return Tuned(*best, _by_weight(curve), True, rms_open=rms_open)
+    return Tuned(*best, _by_weight(curve), True, rms_open=rms_open, bound=bound)
 
 
 #: The upper gain margin (factor on the actuators' effectiveness) a design keeps where stability
@@ -430,6 +441,7 @@ def spend_budgets(
     evaluate: Evaluate = continuous,
     sampling: Sampling | None = None,
     margin: Callable[[Plant, Controller], float] | None = None,
+    robust=None,
 ) -> Tuned:
     """Per-patch voltage budgets from the shared-weight design ``tuned`` (module docstring);
     returns the better of the two, the shared one if the budgets do not help. Where stability
@@ -439,7 +451,9 @@ def spend_budgets(
     ctrl = tuned.controller
     if ctrl.rho is None or not tuned.feasible:  # nothing weighted to spend
         return tuned
-    kw = dict(sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling)
+    kw = dict(
+        sensor_noise=sensor_noise, hsv_tolerance=hsv_tolerance, sampling=sampling, robust=robust
+    )
     keeps = None
     if (
         margin is not None
@@ -466,3 +480,71 @@ def spend_budgets(
                 tuned, controller=current[0], stats=current[1], reduction=current[2]
             )
     return dataclasses.replace(best, shared_reduction=tuned.reduction)
+
+
+HOLD_STEPS = 7  # bisections of log rho between a design that meets the requirements and one
+# that does not: the boundary to 0.5 % in rho (the reduction then within about 0.05 points)
+HOLD_REACH = 2.0 ** 12  # how much lighter than the voltage-bounded design the search may go
+
+
+def hold_to(
+    plant: Plant,
+    tuned: Tuned,
+    accept: Callable[[Controller], bool],
+    rms_open: float,
+    evaluate: Evaluate = continuous,
+    steps: int = HOLD_STEPS,
+    **design_kw,
+) -> Tuned:
+    """``tuned`` if ``accept`` (the requirements, :mod:`.requirements`) takes its controller;
+    else the heaviest control that it takes with the same per-patch budgets (``r_scale``):
+    lighter and lighter weights (x2) until one is taken, then bisection of log rho
+    (``steps``). The voltages only fall on the way (they grow with the control), so the
+    design stays within the limit. Where no weight within :data:`HOLD_REACH` is taken, the
+    lightest tried, with ``bound`` = ``unmet`` (the caller warns)."""
+    ctrl = tuned.controller
+    if ctrl.rho is None or accept(ctrl):
+        return tuned
+    name, r_scale = ctrl.name, ctrl.r_scale
+
+    def attempt(rho: float):
+        t = _designed(plant, name, rho, rms_open, evaluate, r_scale=r_scale, **design_kw)
+        return t if t is not None and t[1].stable else None
+
+    x_bad, found, lightest = np.log(ctrl.rho), None, None
+    x = x_bad
+    while x < np.log(ctrl.rho * HOLD_REACH):
+        x += np.log(2.0)
+        t = attempt(float(np.exp(x)))
+        if t is None:
+            continue
+        lightest = t
+        if accept(t[0]):
+            found = (x, t)
+            break
+        x_bad = x
+    if found is None:
+        if lightest is None:
+            return dataclasses.replace(tuned, bound="unmet")
+        return dataclasses.replace(
+            tuned, controller=lightest[0], stats=lightest[1], reduction=lightest[2], bound="unmet"
+        )
+    x_ok, best = found
+    for _ in range(steps):
+        x = 0.5 * (x_ok + x_bad)
+        t = attempt(float(np.exp(x)))
+        if t is not None and accept(t[0]):
+            x_ok, best = x, t
+        else:
+            x_bad = x
+    log.info(
+        "control: %s held to the requirements at rho = %.3g: %.1f %% (the voltage limit's "
+        "design: %.1f %%)",
+        name,
+        best[0].rho,
+        100 * best[2],
+        100 * tuned.reduction,
+    )
+    return dataclasses.replace(
+        tuned, controller=best[0], stats=best[1], reduction=best[2], bound="requirements"
+    )

@@ -20,7 +20,7 @@ y_k = C_y x_k + v_k with v_k ~ N(0, R / dt). It is part of the sampled plant
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
@@ -459,44 +459,6 @@ class SampledEvaluation:
             dplant, discretize_controller(controller, self.dt), self.delay_samples
         )
         return loop_statistics(loop)
-
-    def gain_margin(self, plant: Plant, controller: Controller) -> float:
-        """The upper gain margin of the sampled loop (:func:`gain_margin`)."""
-        dplant = discretize_plant(plant, controller, self.dt)
-        return gain_margin(dplant, discretize_controller(controller, self.dt), self.delay_samples)
-
-
-#: Gain margins are searched up to this factor (40 dB); beyond it the margin is inf.
-GAIN_MARGIN_MAX = 100.0
-_GAIN_SCAN = 1.25  # the scan's step before the root-finding: a conditionally stable band of a
-# narrower width in log gain would be missed
-
-
-def gain_margin(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> float:
-    """The upper gain margin: the smallest factor g >= 1 on the actuators' effectiveness (the
-    plant's input matrix times g, the controller unchanged) at which the sampled loop is no
-    longer stable (spectral radius 1), to 1e-6 in log g; inf if it stays stable up to
-    :data:`GAIN_MARGIN_MAX`, nan if the loop is unstable as it is.
-
-    A scan brackets the crossing and Brent's method (scipy) finds it: 9 spectral radii on the
-    default dlqg, 0.07 s, where a 30-step bisection took 0.26 s (study points and every
-    design report it)."""
-    from scipy.optimize import brentq
-
-    def excess(log_g: float) -> float:
-        p = replace(dplant, Gamma=np.exp(log_g) * dplant.Gamma)
-        radius = np.max(np.abs(np.linalg.eigvals(discrete_loop(p, dctrl, delay_samples).Phi)))
-        return float(radius) - 1.0
-
-    if excess(0.0) >= 0:
-        return float("nan")
-    lo = 0.0
-    step = float(np.log(_GAIN_SCAN))
-    while excess(lo + step) < 0:
-        lo += step
-        if lo >= np.log(GAIN_MARGIN_MAX):
-            return float("inf")
-    return float(np.exp(brentq(excess, lo, lo + step, xtol=1e-6)))
 
 
 def displacement_psd(loop: DiscreteLoop, freq_hz: np.ndarray, dt: float) -> np.ndarray:

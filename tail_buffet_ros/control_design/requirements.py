@@ -1,0 +1,186 @@
+"""Whether a design would pass a flight-control review: margins on the sampled loop and stability
+over the tail's uncertainty set (``control.requirements``, ``uncertainty``).
+
+Checked on the loop that runs (``simulation.rate_hz``, ``delay_samples``; ``simulation.margins``):
+
+- common-mode gain margins, both ways, >= ``gain_margin_db``;
+- the simultaneous input disk margin >= ``disk_margin_db`` and the loop-at-a-time ones >=
+  ``loop_gain_margin_db`` and ``loop_phase_margin_deg``;
+- spectral radius <= ``max_spectral_radius`` at every corner of the set (stiffness, damping,
+  common-mode actuator effectiveness, airspeed: :func:`uncertainty.corners`), on the plant of
+  the retained modes and on the spillover plant with ``spillover_factor`` times as many.
+
+:class:`RequirementCheck` is the tuner's acceptance test (cheapest checks first, stopping at the
+first miss) and the summary every design report carries (:meth:`RequirementCheck.report`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..config.tail import TailConfig
+from ..simulation.margins import SampledMargins, gain_db, margin_alpha, phase_alpha
+from .plant import Plant
+from .synthesis import Controller
+from .uncertainty import ModelError, corners, perturbed_plant
+
+
+@dataclass(frozen=True)
+class RobustStability:
+    """The worst spectral radius over a set of plants, and where."""
+
+    radius: float
+    where: ModelError
+    n_modes: int
+    n_plants: int
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "worst_spectral_radius": self.radius,
+            "worst_point": self.where.label(),
+            "n_modes": self.n_modes,
+            "n_points": self.n_plants,
+        }
+
+
+class RequirementCheck:
+    """The requirements of ``config`` for designs on ``problem``'s plant; ``spillover``: the
+    spillover problem when first needed (None: not evaluated, e.g. ``spillover_factor`` 1)."""
+
+    def __init__(
+        self,
+        config: TailConfig,
+        problem,
+        spillover: Callable[[], object | None] | None = None,
+    ) -> None:
+        s = config.simulation
+        self.config, self.problem = config, problem
+        self.req = config.control.requirements
+        self.margins = SampledMargins(1.0 / s.rate_hz, s.delay_samples)
+        self._spillover = spillover
+        self._plants: dict[int, list[tuple[ModelError, Plant]]] = {}
+        self._verdicts: dict[int, tuple[Controller, bool]] = {}
+
+    # The plants of the set, built on first use (16 corners each).
+    def _corner_plants(self, problem) -> list[tuple[ModelError, Plant]]:
+        key = id(problem)
+        if key not in self._plants:
+            self._plants[key] = [
+                (e, perturbed_plant(problem.aero, problem.buffet, e))
+                for e in corners(self.config.uncertainty)
+            ]
+        return self._plants[key]
+
+    def _spillover_problem(self):
+        if self._spillover is None:
+            return None
+        big = self._spillover()
+        self._spillover = (lambda: big) if big is not None else None
+        return big
+
+    def robust_stability(self, ctrl: Controller, problem=None, stop: float = np.inf):
+        """:class:`RobustStability` of ``ctrl`` over the corners of ``problem`` (default: the
+        design's), stopping at the first radius over ``stop``."""
+        problem = problem or self.problem
+        worst, where = -1.0, ModelError()
+        plants = self._corner_plants(problem)
+        for error, plant in plants:
+            r = self.margins.spectral_radius(plant, ctrl)
+            if r > worst:
+                worst, where = r, error
+            if worst > stop:
+                break
+        return RobustStability(worst, where, problem.plant.n_modes, len(plants))
+
+    def _gain_ok(self, ctrl: Controller) -> bool:
+        lo, hi = self.margins.gain_margins(self.problem.plant, ctrl)
+        need = 10 ** (self.req.gain_margin_db / 20)
+        return bool(hi >= need and lo <= 1 / need)
+
+    def _disk_ok(self, ctrl: Controller) -> bool:
+        dm = self.margins.disk_margins(self.problem.plant, ctrl)
+        r = self.req
+        return bool(
+            dm.input_simultaneous.alpha >= margin_alpha(r.disk_margin_db)
+            and dm.input_loop_at_a_time.alpha
+            >= max(margin_alpha(r.loop_gain_margin_db), phase_alpha(r.loop_phase_margin_deg))
+        )
+
+    def __call__(self, ctrl: Controller) -> bool:
+        """Whether ``ctrl`` meets every requirement (cheapest checks first)."""
+        hit = self._verdicts.get(id(ctrl))
+        if hit is not None and hit[0] is ctrl:
+            return hit[1]
+        limit = self.req.max_spectral_radius
+        ok = (
+            self._gain_ok(ctrl)
+            and self.robust_stability(ctrl, stop=limit).radius <= limit
+            and self._disk_ok(ctrl)
+        )
+        if ok:
+            big = self._spillover_problem()
+            ok = big is None or self.robust_stability(ctrl, big, stop=limit).radius <= limit
+        if len(self._verdicts) > 64:
+            self._verdicts.clear()
+        self._verdicts[id(ctrl)] = (ctrl, bool(ok))
+        return bool(ok)
+
+    def report(self, ctrl: Controller) -> dict[str, object]:
+        """Every figure and the verdict: ``gain_margin_db`` (upper), ``lower_gain_margin_db``
+        (None: no lower limit), ``disk_margins``,
+        ``robust_stability`` (the retained modes' corners, the spillover plant's), ``met`` and
+        ``failed`` (what misses, with its figure and the requirement)."""
+        r, plant = self.req, self.problem.plant
+        lo, hi = self.margins.gain_margins(plant, ctrl)
+        stable = not np.isnan(hi)
+        dm = self.margins.disk_margins(plant, ctrl) if stable else None
+        rs = [self.robust_stability(ctrl)]
+        big = self._spillover_problem()
+        if big is not None:
+            rs.append(self.robust_stability(ctrl, big))
+        failed = []
+        if not stable:
+            failed.append("the nominal sampled loop is unstable")
+        else:
+            if gain_db(hi) < r.gain_margin_db:
+                failed.append(
+                    f"upper common-mode gain margin {gain_db(hi):.1f} dB < {r.gain_margin_db:g} dB"
+                )
+            if lo > 0 and -gain_db(lo) < r.gain_margin_db:
+                failed.append(
+                    f"lower common-mode gain margin {gain_db(lo):.1f} dB > -{r.gain_margin_db:g} dB"
+                )
+            sim, one = dm.input_simultaneous, dm.input_loop_at_a_time
+            if sim.gain_db < r.disk_margin_db:
+                failed.append(
+                    f"simultaneous input disk margin +-{sim.gain_db:.1f} dB "
+                    f"(+-{sim.phase_deg:.0f} deg at {sim.freq_hz:.3g} Hz) < +-{r.disk_margin_db:g} dB"
+                )
+            if one.gain_db < r.loop_gain_margin_db or one.phase_deg < r.loop_phase_margin_deg:
+                failed.append(
+                    f"loop-at-a-time input disk margin +-{one.gain_db:.1f} dB / "
+                    f"+-{one.phase_deg:.0f} deg at {one.freq_hz:.3g} Hz < +-"
+                    f"{r.loop_gain_margin_db:g} dB / +-{r.loop_phase_margin_deg:g} deg"
+                )
+        for x in rs:
+            if x.radius > r.max_spectral_radius:
+                failed.append(
+                    f"spectral radius {x.radius:.5f} > {r.max_spectral_radius:g} with "
+                    f"{x.n_modes} modes at {x.where.label()}"
+                )
+        names = self.problem.aero.modal
+        return {
+            "gain_margin_db": gain_db(hi),
+            # None: stable down to zero actuator effectiveness (no lower limit).
+            "lower_gain_margin_db": gain_db(lo) if lo > 0 else None,
+            "disk_margins": (
+                dm.summary(names.patch_names, names.sensor_names) if dm is not None else None
+            ),
+            "robust_stability": [x.summary() for x in rs],
+            "met": not failed,
+            "failed": failed,
+            "enforced": r.enforce,
+        }

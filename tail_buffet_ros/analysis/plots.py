@@ -661,3 +661,45 @@ def plot_fixed_vs_redesigned(
     ax.set_ylabel(f"fixed (base design): {label}")
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def plot_clearance(path: Path, points: Sequence, rows: Sequence[dict], requirements) -> Path:
+    """A design's clearance (``study.clearance``): the spectral radius over stiffness (colour:
+    the damping factor; the spillover plant's as crosses), and the distributions of the rms
+    reduction, the gain margin and the simultaneous disk margin over the points."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.2))
+    k = np.array([p.stiffness for p in points])
+    c = np.array([p.damping for p in points])
+    r = np.array([row["spectral_radius"] for row in rows])
+    ax = axes[0, 0]
+    sc = ax.scatter(k, r, c=c, cmap="viridis", s=14, label="retained modes")
+    if "spillover_spectral_radius" in rows[0]:
+        rb = np.array([row["spillover_spectral_radius"] for row in rows])
+        ax.scatter(k, rb, c=c, cmap="viridis", s=14, marker="x", label="twice the modes")
+    ax.axhline(requirements.max_spectral_radius, color="C3", ls="--", lw=0.8, label="required")
+    ax.axhline(1.0, color="k", lw=0.8)
+    fig.colorbar(sc, ax=ax, label="damping factor")
+    ax.set_xlabel("stiffness factor")
+    ax.set_ylabel("spectral radius of the sampled loop")
+    ax.legend(fontsize=7)
+    for ax, key, label, need in (
+        (axes[0, 1], "reduction_pct", "rms reduction at A (%)", None),
+        (axes[1, 0], "gain_margin_db", "upper common-mode gain margin (dB)",
+         requirements.gain_margin_db),
+        (axes[1, 1], "disk_margin_db", "simultaneous input disk margin (+-dB)",
+         requirements.disk_margin_db),
+    ):
+        v = np.array([row.get(key) for row in rows if row.get(key) is not None], float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            ax.hist(v, bins=30, color="C0", alpha=0.8)
+            for q, ls in ((5, ":"), (50, "-"), (95, ":")):
+                ax.axvline(np.percentile(v, q), color="k", ls=ls, lw=0.8)
+        if need is not None:
+            ax.axvline(need, color="C3", ls="--", lw=1.0, label=f"required {need:g} dB")
+            ax.legend(fontsize=7)
+        ax.set_xlabel(label + "; lines: 5/50/95 %")
+        ax.set_ylabel("points")
+    fig.suptitle(f"clearance over {len(rows)} points of the uncertainty set", fontsize=10)
+    return _save(fig, path)

@@ -31,6 +31,7 @@ from . import (
     aero_cmd,
     analyze_cmd,
     buffet_cmd,
+    clearance_cmd,
     control_cmd,
     layout_cmd,
     model_cmd,
@@ -73,6 +74,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         "open- and closed-loop simulation with the same buffet noise (Figs. 8-11)",
         control_cmd.run_simulate,
         control_cmd.add_simulate_arguments,
+    ),
+    "clearance": (
+        "a design checked over the uncertainty set on Dask: stability, margins, alleviation",
+        clearance_cmd.run_clearance_command,
+        clearance_cmd.add_arguments,
     ),
     "placement": (
         "greedy velocity-sensor placement for the best static output feedback",

@@ -186,3 +186,55 @@ def test_section_hash_tracks_only_named_sections(default_raw):
     sections = ("geometry", "material", "mesh", "piezo", "patches")
     assert section_hash(base, sections) == section_hash(damped, sections)
     assert section_hash(base, sections) != section_hash(thicker, sections)
+
+
+@pytest.mark.parametrize(
+    "path, value, expect",
+    [
+        (
+            "uncertainty.stiffness_scale",
+            [1.05, 1.2],
+            "config: tail.uncertainty: uncertainty.stiffness_scale = [1.05, 1.2] must satisfy "
+            "low <= 1 <= high",
+        ),
+        (
+            "uncertainty.actuator_scale",
+            [0.0, 1.4],
+            "tail.uncertainty.actuator_scale[0] = 0.0 is invalid; allowed: 0 < value",
+        ),
+        (
+            "uncertainty.damping_scale",
+            [0.7, 60.0],
+            "tail.uncertainty.damping_scale = [0.7, 60.0] is invalid; allowed: a high end under 50",
+        ),
+        (
+            "control.requirements.max_spectral_radius",
+            1.5,
+            "tail.control.requirements.max_spectral_radius = 1.5 is invalid; allowed: "
+            "0 < value <= 1",
+        ),
+        (
+            "control.robust.parameters",
+            ["mass_scale"],
+            "tail.control.robust.parameters[0] = 'mass_scale' is invalid; allowed: one of "
+            "'stiffness_scale', 'damping_scale', 'patch_scale'",
+        ),
+    ],
+)
+def test_bad_uncertainty_and_requirements_name_key_and_range(default_raw, path, value, expect):
+    assert expect in _error(_set(default_raw, path, value))
+
+
+def test_the_default_uncertainty_set_and_requirements(default_raw):
+    """The issue's set (stiffness 0.9-1.1, damping 0.7-1.3, actuators 0.7-1.4, airspeed 45-55
+    m/s, twice the modes) and the flight-system margins (6 dB, 45 deg, radius 0.999)."""
+    cfg = parse_config(default_raw)
+    u, r = cfg.uncertainty, cfg.control.requirements
+    assert (u.stiffness_scale, u.damping_scale, u.actuator_scale) == (
+        (0.9, 1.1), (0.7, 1.3), (0.7, 1.4)
+    )
+    speeds = tuple(round(s * cfg.aero.airspeed, 9) for s in u.airspeed_scale)
+    assert speeds == (45.0, 55.0) and u.spillover_factor == 2
+    assert (r.gain_margin_db, r.disk_margin_db, r.loop_phase_margin_deg) == (6.0, 6.0, 45.0)
+    assert r.max_spectral_radius == 0.999 and r.enforce
+    assert cfg.control.controller == "rdlqg"

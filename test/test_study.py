@@ -449,48 +449,46 @@ def test_a_worker_lost_mid_study_costs_its_point_a_rerun_not_the_study(
         assert row["reduction_pct"] == pytest.approx(fresh["reduction_pct"], rel=1e-12)
 
 
-def test_where_stability_bounds_the_control_the_tuned_design_keeps_a_6_db_gain_margin(
+def test_where_stability_bounds_the_control_the_tuned_design_keeps_the_requirements(
     study_config,
 ):
     """The coarse tail's suboptimal design goes unstable before its 3-sigma voltage reaches the
-    limit. The plain boundary search ends on the stability edge (a design whose figures jumped
-    between 12 and 36 % reduction with the model's last digits); the tuned one keeps +6 dB
-    (MIL-A-8870C), within the limit."""
+    limit: a boundary search alone would end on the stability edge, where a design's figures
+    jumped between 12 and 36 % reduction with the model's last digits (and, on another x86-64
+    machine, its gain margin between 1.9 and 5.6). The tuned design keeps control.requirements
+    (6 dB, 45 deg, radius 0.999 over the uncertainty set), within the voltage limit, and it
+    does not hinge on rounding: the airspeed perturbed by 1e-9 relative gives the same
+    verdicts and the same design to 1e-6."""
     from tail_buffet_ros.control_design.tail_design import (
         control_problem,
-        design_evaluation,
-        design_sampling,
+        design_margins,
         loop_margins,
+        requirement_check,
         tuned_controller,
     )
-    from tail_buffet_ros.control_design.tuning import tune
 
-    c, evaluate = study_config.control, design_evaluation(study_config)
-    problem = control_problem(study_config)
-    tuned = tuned_controller(study_config, problem)
-    edge = tune(
-        problem.plant,
-        c.controller,
-        c.voltage_limit,
-        c.rho_grid.values(),
-        c.sensor_noise,
-        tuned.rms_open,
-        evaluate=evaluate,
-        sampling=design_sampling(study_config),
+    def tuned_on(cfg):
+        problem = control_problem(cfg)
+        tuned = tuned_controller(cfg, problem)
+        return problem, tuned, requirement_check(cfg, problem).report(tuned.controller)
+
+    problem, tuned, report = tuned_on(study_config)
+    c = study_config.control
+    assert report["met"], report["failed"]
+    assert tuned.bound in ("stability", "requirements")
+    assert tuned.feasible and tuned.stats.max_3sigma_V < 0.95 * c.voltage_limit
+    assert design_margins(study_config).gain_margin(problem.plant, tuned.controller) >= 2.0
+    assert 0 < tuned.reduction and loop_margins(study_config, problem, tuned)["closed_loop_stable"]
+
+    a = study_config.aero
+    nudged = dataclasses.replace(
+        study_config, aero=dataclasses.replace(a, airspeed=a.airspeed * (1 + 1e-9))
     )
-    assert edge.stats.max_3sigma_V < 0.95 * c.voltage_limit  # not the voltage: stability
-    g_edge = evaluate.gain_margin(problem.plant, edge.controller)
-    g = evaluate.gain_margin(problem.plant, tuned.controller)
-    radius = [
-        np.max(np.abs(np.linalg.eigvals(_sampled_loop(study_config, problem, t).Phi)))
-        for t in (edge, tuned)
-    ]
-    print(f"gain margins: edge {g_edge:.4f}, tuned {g:.4f}; spectral radii {radius}")
-    assert g_edge < 2.0 <= g  # the plain search's design lacks the margin
-    assert radius[1] < radius[0]  # and its loop's slowest pole was nearer the unit circle
-    assert tuned.feasible and tuned.stats.max_3sigma_V <= c.voltage_limit
-    assert 0 < tuned.reduction < edge.reduction  # the margin costs reduction
-    assert loop_margins(study_config, problem, tuned)["closed_loop_stable"]
+    _, again, report2 = tuned_on(nudged)
+    print(f"reduction {tuned.reduction:.9f} / {again.reduction:.9f}, bound {tuned.bound}")
+    assert (again.bound, report2["met"], report2["failed"]) == (tuned.bound, True, [])
+    assert again.reduction == pytest.approx(tuned.reduction, rel=1e-6)
+    assert again.controller.rho == pytest.approx(tuned.controller.rho, rel=1e-6)
 
 
 def _sampled_loop(config, problem, tuned):

@@ -574,6 +574,7 @@ STUDY_MAPS = {
     "spillover_stable": ("stable with twice the modes (fraction)", "RdYlGn", (0.0, 1.0)),
     # green above MIL-A-8870C's 6 dB, red towards none
     "gain_margin_db": ("gain margin (dB; 6 dB: MIL-A-8870C)", "RdYlGn", (0.0, 12.0)),
+    "disk_margin_db": ("simultaneous input disk margin (+-dB)", "RdYlGn", (0.0, 12.0)),
 }
 
 

@@ -41,6 +41,9 @@ AXES: dict[str, AxisRange] = {
     "peak_frequency_parameter": AxisRange("buffet.synthetic.peak_frequency_parameter", 0.0),
     "stiffness_scale": AxisRange("modal stiffness K = diag(omega^2) (Eq. 15)", 0.0),
     "damping_scale": AxisRange("modal damping C = a M + b K (Eq. 8)", 0.0),
+    "actuator_scale": AxisRange("every actuator's effectiveness (B of Eq. 17)", 0.0),
+    "patch_scale": AxisRange("each patch's own effectiveness: s, 1/s, s, ... (Eq. 17)", 0.0),
+    "sensor_scale": AxisRange("each sensor's gain: s, 1/s, s, ... (Eq. 57)", 0.0),
     "sensor_noise": AxisRange("control.sensor_noise", 0.0, unit="(m/s)^2 s"),
 }
 #: Most points of one study (each is a model build and a design or an evaluation).
@@ -73,6 +76,12 @@ POINT_METRICS = (
     "saturation_fraction",
     "delay_margin_s",
     "gain_margin_db",
+    "lower_gain_margin_db",
+    "disk_margin_db",
+    "disk_margin_freq_hz",
+    "loop_disk_margin_db",
+    "loop_disk_margin_deg",
+    "output_disk_margin_db",
     "rho",
 )
 
@@ -115,6 +124,9 @@ class Axes:
     peak_frequency_parameter: Axis | None = spec(None)
     stiffness_scale: Axis | None = spec(None)
     damping_scale: Axis | None = spec(None)
+    actuator_scale: Axis | None = spec(None)
+    patch_scale: Axis | None = spec(None)
+    sensor_scale: Axis | None = spec(None)
     sensor_noise: Axis | None = spec(None)
 
     def given(self) -> dict[str, Axis]:

@@ -154,11 +154,18 @@ def lqr_gain(plant: Plant, rho: float) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(K), np.asarray(P)
 
 
+#: Singular values of C_y below this fraction of the largest are taken as zero in Eq. (60).
+PROJECTION_RCOND = 1e-10
+
+
 def suboptimal_gain(plant: Plant, rho: float) -> np.ndarray:
-    """K_con of Eq. (60): the LQR gain projected onto the velocity outputs."""
+    """K_con of Eq. (60): the LQR gain projected onto the velocity outputs, F C^+ with the
+    Moore-Penrose inverse, which is F C^T (C C^T)^-1 where C has full row rank. Where it has
+    not (more sensors than the retained modes can tell apart: four velocity sensors of three
+    modes), C C^T is singular and its inverse amplifies rounding: a perturbation of 1e-9 in the
+    airspeed moved the gain by 73 % and the tuned design from 31 to 18 %."""
     F, _ = lqr_gain(plant, rho)
-    C = plant.C_y
-    return F @ C.T @ np.linalg.inv(C @ C.T)
+    return F @ np.linalg.pinv(plant.C_y, rcond=PROJECTION_RCOND)
 
 
 def _lyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -316,11 +317,14 @@ def spillover_check(
     tuned: Tuned,
     factor: int = 2,
     structure: Structure | None = None,
+    io: Callable[[Plant], Plant] | None = None,
 ) -> dict[str, object]:
     """The design on a plant with ``factor`` times as many structural modes (same aerodynamic and
     buffet models, fitted for those modes): stability and performance there, on the sampled loop
     (:func:`design_evaluation`), the continuous loop's eigenvalues beside; ``structure``: the
-    FE model the design's plant was built on, if not the config's own (a study's scaled one).
+    FE model the design's plant was built on, if not the config's own (a study's scaled one);
+    ``io``: what to apply to the plant's inputs and outputs (a study's actuator and sensor
+    factors, ``uncertainty.scaled_io``).
 
     Full-state LQR has no meaning on a larger state vector and is not evaluated.
     """
@@ -328,6 +332,8 @@ def spillover_check(
     if skipped:
         return {"n_modes": n_big, "evaluated": False, "reason": skipped}
     big = control_problem(config, n_modes=n_big, structure=structure)
+    if io is not None:  # the point's actuator and sensor factors (a study's)
+        big = dataclasses.replace(big, plant=io(big.plant))
     evaluate = design_evaluation(config)
     st = evaluate(big.plant, tuned.controller)
     rms_open = evaluate(big.plant, design(big.plant, "off", 1.0)).rms_A

@@ -72,11 +72,24 @@ def perturbed_plant(aero, buffet, error: ModelError, airspeed: float | None = No
     )
     V = (airspeed or aero.config.aero.airspeed) * error.airspeed
     p = build_plant(dataclasses.replace(aero, modal=modal), buffet, airspeed=V)
-    B_u = error.actuator * p.B_u
-    if error.patch is not None:
-        B_u = B_u * np.asarray(error.patch, float)[None, :]
-    C_y = p.C_y if error.sensor is None else np.asarray(error.sensor, float)[:, None] * p.C_y
-    return dataclasses.replace(p, B_u=B_u, C_y=C_y)
+    return scaled_io(p, error.actuator, error.patch, error.sensor)
+
+
+def scaled_io(plant: Plant, actuator: float = 1.0, patch=None, sensor=None) -> Plant:
+    """``plant`` with every actuator's effectiveness times ``actuator`` and each patch's and
+    sensor's own factors (``patch``, ``sensor``: one per patch or sensor, None: all 1)."""
+    B_u = actuator * plant.B_u
+    if patch is not None:
+        B_u = B_u * np.asarray(patch, float)[None, :]
+    C_y = plant.C_y if sensor is None else np.asarray(sensor, float)[:, None] * plant.C_y
+    return dataclasses.replace(plant, B_u=B_u, C_y=C_y)
+
+
+def alternating(factor: float, n: int) -> tuple[float, ...]:
+    """The study axes' pattern of independent gains: ``factor`` and its inverse in turn over
+    ``n`` patches or sensors (half stronger, half weaker: a differential error that no
+    common-mode factor undoes)."""
+    return tuple(factor if i % 2 == 0 else 1.0 / factor for i in range(n))
 
 
 #: The set's parameters whose corners the tuner checks (the per-patch and per-sensor gains

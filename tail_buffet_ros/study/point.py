@@ -78,6 +78,45 @@ def _margin(speed: float | None, airspeed: float) -> float | None:
     return None if speed is None else speed / airspeed - 1.0
 
 
+def _io_factors(cfg: TailConfig, point: dict[str, float]):
+    """The point's actuator and sensor factors as a plant map (None: none given): every
+    actuator times ``actuator_scale``, the patches and the sensors alternately times
+    ``patch_scale`` / ``sensor_scale`` and their inverses (``uncertainty.alternating``)."""
+    from ..control_design.uncertainty import alternating, scaled_io
+
+    names = ("actuator_scale", "patch_scale", "sensor_scale")
+    if not any(n in point for n in names):
+        return None
+    g = point.get("actuator_scale", 1.0)
+    patch = alternating(point.get("patch_scale", 1.0), len(cfg.patches))
+    sensor = alternating(point.get("sensor_scale", 1.0), len(cfg.sensors))
+    return lambda plant: scaled_io(plant, g, patch, sensor)
+
+
+def disk_margin_columns(disk: dict | None) -> dict[str, float | None]:
+    """The study row's disk-margin columns from a design report's ``disk_margins`` (None:
+    the loop is unstable): the simultaneous input margin (+-dB, where it is least), the
+    loop-at-a-time input one (+-dB, +-deg) and the simultaneous output one (+-dB)."""
+    if disk is None:
+        return dict.fromkeys(
+            (
+                "disk_margin_db",
+                "disk_margin_freq_hz",
+                "loop_disk_margin_db",
+                "loop_disk_margin_deg",
+                "output_disk_margin_db",
+            )
+        )
+    out_sim = disk["output_simultaneous"]
+    return {
+        "disk_margin_db": disk["input_simultaneous"]["gain_db"],
+        "disk_margin_freq_hz": disk["input_simultaneous"]["freq_hz"],
+        "loop_disk_margin_db": disk["input_loop_at_a_time"]["gain_db"],
+        "loop_disk_margin_deg": disk["input_loop_at_a_time"]["phase_deg"],
+        "output_disk_margin_db": None if out_sim is None else out_sim["gain_db"],
+    }
+
+
 def saturation_fraction(rms_V: np.ndarray, voltage_limit: float) -> float:
     """Fraction of time the most-loaded patch's Gaussian command exceeds the limit:
     P(|V| > V_lim) = erfc(V_lim / (sqrt(2) sigma))."""
@@ -160,6 +199,9 @@ def _figures(
     s_K = point.get("stiffness_scale", 1.0)
     structure = Structure(cfg, scaled_fe(fe, s_K))
     problem = control_problem(cfg, structure=structure)
+    io = _io_factors(cfg, point)
+    if io is not None:
+        problem = dataclasses.replace(problem, plant=io(problem.plant))
     a, sw = problem.aero, cfg.aero.sweep
     V = cfg.aero.airspeed
     open_eig = a.system().eigenvalues
@@ -171,8 +213,9 @@ def _figures(
     rms_open = evaluate(problem.plant, design(problem.plant, "off", 1.0)).rms_A
 
     def redesigned() -> Tuned:
-        # The design cache is keyed by the config, which does not hold the stiffness scale.
-        with cache.disabled() if s_K != 1.0 else contextlib.nullcontext():
+        # The design cache is keyed by the config, which holds neither the stiffness scale nor
+        # the actuator and sensor factors.
+        with cache.disabled() if s_K != 1.0 or io is not None else contextlib.nullcontext():
             return tuned_controller(cfg, problem)
 
     if fixed is None:
@@ -182,7 +225,7 @@ def _figures(
         tuned = Tuned(fixed.controller, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
     st = tuned.stats
     margins = loop_margins(cfg, problem, tuned)
-    spill = spillover_check(cfg, tuned, structure=structure) if spillover else {}
+    spill = spillover_check(cfg, tuned, structure=structure, io=io) if spillover else {}
     out = {
         "open_loop_stable": bool(np.all(open_eig.real < 0)),
         "max_real_open_loop": float(np.max(open_eig.real)),
@@ -200,6 +243,8 @@ def _figures(
         "saturation_fraction": saturation_fraction(st.rms_V, cfg.control.voltage_limit),
         "delay_margin_s": margins["delay_margin_s"],
         "gain_margin_db": margins["gain_margin_db"],
+        "lower_gain_margin_db": margins["lower_gain_margin_db"],
+        **disk_margin_columns(margins["disk_margins"]),
         "rho": tuned.controller.rho,
     }
     if compare and fixed is not None:

@@ -39,6 +39,8 @@ case "$mode" in
     "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
     "$VENV/bin/tail-buffet" design --out out/design "$@"
     "$VENV/bin/tail-buffet" simulate --out out/simulate "$@"
+    # The design checked over the tail's uncertainty set on a local Dask cluster (the verdict).
+    "$VENV/bin/tail-buffet" clearance --out out/clearance "$@"
     # The controller in a real ROS 2 loop (plant, controller, recorder nodes; MCAP; analysis).
     exec "$VENV/bin/tail-buffet" sil --out out/sil "$@"
     ;;

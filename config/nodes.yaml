@@ -76,7 +76,7 @@ controller_node:
     error_fraction: 0.5
     # tail YAML path, or 'default' (packaged)
     tail_config: default
-    # output controller; config: control.controller of the tail. May be set while the node runs: a design from the cache, crossfaded in over switch_ramp_periods samples; one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'off'
+    # output controller; config: control.controller of the tail. May be set while the node runs: a design from the cache, crossfaded in over switch_ramp_periods samples; one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'rdlqg', 'off'
     controller: config
     # a controller changed at run time is crossfaded in over this many samples (both run, their states see the voltage commanded); 0: at once; 0 <= value <= 100000
     switch_ramp_periods: 50

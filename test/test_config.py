@@ -205,7 +205,8 @@ def test_section_hash_tracks_only_named_sections(default_raw):
         (
             "uncertainty.damping_scale",
             [0.7, 60.0],
-            "tail.uncertainty.damping_scale = [0.7, 60.0] is invalid; allowed: a high end under 50",
+            "tail.uncertainty.damping_scale = [0.7, 60.0] is invalid; allowed: a high end "
+            "under 50",
         ),
         (
             "control.requirements.max_spectral_radius",
@@ -231,7 +232,9 @@ def test_the_default_uncertainty_set_and_requirements(default_raw):
     cfg = parse_config(default_raw)
     u, r = cfg.uncertainty, cfg.control.requirements
     assert (u.stiffness_scale, u.damping_scale, u.actuator_scale) == (
-        (0.9, 1.1), (0.7, 1.3), (0.7, 1.4)
+        (0.9, 1.1),
+        (0.7, 1.3),
+        (0.7, 1.4),
     )
     speeds = tuple(round(s * cfg.aero.airspeed, 9) for s in u.airspeed_scale)
     assert speeds == (45.0, 55.0) and u.spillover_factor == 2

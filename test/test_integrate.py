@@ -264,7 +264,8 @@ def test_gain_margin_is_the_jury_boundary_of_a_scalar_loop(a, bk):
     at g = (1 + a) / (b k); with one sample of delay the characteristic polynomial is
     z^2 - a z + g b k, whose Jury conditions (1 - a + g b k > 0, 1 + a + g b k > 0 hold for
     |a| < 1, g > 0) leave g b k < 1: g = 1 / (b k)."""
-    from tail_buffet_ros.simulation.integrate import DiscretePlant, gain_margin
+    from tail_buffet_ros.simulation.integrate import DiscretePlant
+    from tail_buffet_ros.simulation.margins import gain_margin
 
     plant = DiscretePlant(
         Phi=np.array([[a]]),

@@ -18,9 +18,7 @@ DT = 1e-3
 
 def _plant(Phi, Gamma, C) -> DiscretePlant:
     Phi, Gamma, C = (np.atleast_2d(np.asarray(a, float)) for a in (Phi, Gamma, C))
-    return DiscretePlant(
-        Phi=Phi, Gamma=Gamma, L=np.zeros_like(Phi), C_meas=C, C_A=C[:1], dt=DT
-    )
+    return DiscretePlant(Phi=Phi, Gamma=Gamma, L=np.zeros_like(Phi), C_meas=C, C_A=C[:1], dt=DT)
 
 
 def _static(K) -> DiscreteController:

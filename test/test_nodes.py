@@ -333,7 +333,7 @@ def test_bag_folder_after_sigterm(tmp_path):
             "controller_node",
             "controller",
             "lqr",
-            "one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'off'",
+            "one of 'config', 'suboptimal', 'sof', 'lqg', 'dlqg', 'rdlqg', 'off'",
         ),
         ("controller_node", "watchdog_periods", "0", "controller_node.watchdog_periods"),
         ("recorder_node", "metadata", "'[1, 2]'", "a JSON object of strings"),

@@ -520,3 +520,47 @@ def test_a_new_model_or_design_schema_recomputes_the_points(study_config, monkey
     monkeypatch.undo()
     monkeypatch.setattr(tail_design, "DESIGN_SCHEMA", "design-x")
     assert point_key(inputs, study, {"airspeed": 45.0}) != key
+
+
+def test_clearance_on_two_workers_is_the_serial_one_and_a_studys_point(study_config):
+    """``clearance`` on a local two-worker cluster gives the rows of the serial loop; its corners
+    come first, its draws are the same for the same seed; and a point's figures are those a
+    design study computes at the same stiffness and damping scale by its own route (a scaled FE
+    model, the model rebuilt)."""
+    from tail_buffet_ros.control_design.tail_design import control_problem, tuned_controller
+    from tail_buffet_ros.control_design.uncertainty import ModelError
+    from tail_buffet_ros.structure.modal import Structure
+    from tail_buffet_ros.study import clearance, run
+    from tail_buffet_ros.study.point import evaluate_point
+
+    problem = control_problem(study_config)
+    tuned = tuned_controller(study_config, problem)
+    points = clearance.clearance_points(study_config, 6, seed=3)
+    assert len(points) == 22 and all(p.patch is None for p in points[:16])
+    assert all(p.patch is not None for p in points[16:])
+    assert clearance.clearance_points(study_config, 6, seed=3) == points
+    serial = clearance.run_clearance(study_config, tuned.controller, points)
+    with run.study_client("local", 2) as client:
+        parallel = clearance.run_clearance(
+            study_config, tuned.controller, points, clearance.cluster_mapper(client)
+        )
+    assert parallel.rows == serial.rows
+    summary = clearance.summarize(study_config, tuned.controller.name, serial)
+    assert summary["n_points"] == 22 and summary["n_corners"] == 16
+    assert summary["verdict"].startswith("suboptimal CLEARED" if summary["cleared"] else "sub")
+
+    k, c = 0.95, 1.2
+    row = clearance.evaluate_point(
+        study_config, tuned.controller, ModelError(stiffness=k, damping=c)
+    )
+    fe = Structure.from_config(study_config).fe
+    study_row = evaluate_point(
+        study_config, fe, {"stiffness_scale": k, "damping_scale": c}, tuned, spillover=False
+    )
+    assert study_row["error"] == "", study_row["error"]
+    # The two routes' modal matrices differ in their last digits (Rayleigh coefficients refitted
+    # from the scaled ratios), which the Lyapunov solution of a lightly damped loop amplifies to
+    # about 1e-7.
+    assert row["reduction_pct"] == pytest.approx(study_row["reduction_pct"], rel=1e-6)
+    assert row["gain_margin_db"] == pytest.approx(study_row["gain_margin_db"], rel=1e-6)
+    assert row["disk_margin_db"] == pytest.approx(study_row["disk_margin_db"], rel=1e-6)

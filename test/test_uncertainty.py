@@ -86,7 +86,9 @@ def test_corners_and_rms_errors_of_the_default_set(default_raw):
 
     u = parse_config(default_raw).uncertainty
     c = un.corners(u)
-    assert len(c) == 16 and len({(e.stiffness, e.damping, e.actuator, e.airspeed) for e in c}) == 16
+    assert (
+        len(c) == 16 and len({(e.stiffness, e.damping, e.actuator, e.airspeed) for e in c}) == 16
+    )
     assert {e.stiffness for e in c} == set(u.stiffness_scale)
     # Uniform on [0.9, 1.1]: standard deviation 0.2 / sqrt(12); on [0.7, 1.4] the mean 1.05
     # adds its offset: sqrt(0.7^2 / 12 + 0.05^2).
@@ -171,7 +173,7 @@ def test_hold_to_takes_the_heaviest_weight_the_requirements_accept(problem):
     start = design(problem.plant, "dlqg", 1e-10, **kw)
     st = evaluate(problem.plant, start)
     tuned = Tuned(start, st, 1 - st.rms_A / rms_open, rms_open=rms_open)
-    threshold = 1e-10 * 10 ** 0.8
+    threshold = 1e-10 * 10**0.8
     asked = []
 
     def accept(ctrl):
@@ -189,3 +191,35 @@ def test_hold_to_takes_the_heaviest_weight_the_requirements_accept(problem):
 
     unmet = hold_to(problem.plant, tuned, never, rms_open, evaluate, **kw)
     assert unmet.bound == "unmet"
+
+
+def test_a_corner_without_a_new_gaf_fit_is_the_studys_refitted_model(problem):
+    """The set's plants keep the nominal GAF fit (the GAFs depend on the reduced frequency and
+    the mode shapes, not on the stiffness); a study point rebuilds the whole model from the
+    scaled FE model (structure, modal model, GAF table, fit, plant). On the coarse tail, whose
+    k range is fixed, that table is the nominal one, so the two routes must agree to rounding:
+    the aeroelastic roots and a design's spectral radius at the softest, least damped
+    corner."""
+    from tail_buffet_ros.control_design.tail_design import control_problem
+    from tail_buffet_ros.io import cache
+    from tail_buffet_ros.structure.modal import Structure
+    from tail_buffet_ros.study.point import point_config, scaled_fe
+
+    cfg = problem.aero.config
+    error = un.ModelError(stiffness=0.9, damping=0.7)
+    fast = un.perturbed_plant(problem.aero, problem.buffet, error)
+    point = point_config(cfg, {"damping_scale": 0.7})
+    with cache.disabled():
+        study = control_problem(
+            point, structure=Structure(point, scaled_fe(problem.aero.structure.fe, 0.9))
+        ).plant
+    n_a = problem.plant.n_aero_states
+    roots = [np.linalg.eigvals(p.A[:n_a, :n_a]) for p in (fast, study)]
+    osc = [np.sort_complex(r[r.imag > 1.0]) for r in roots]
+    np.testing.assert_allclose(osc[0], osc[1], rtol=1e-9)
+    s = design_sampling(cfg)
+    ctrl = design(problem.plant, "dlqg", 3e-10, sensor_noise=cfg.control.sensor_noise, sampling=s)
+    margins = design_margins(cfg)
+    radius = [margins.spectral_radius(p, ctrl) for p in (fast, study)]
+    print("spectral radii", radius)
+    assert radius[0] == pytest.approx(radius[1], abs=1e-12)

@@ -686,10 +686,18 @@ def plot_clearance(path: Path, points: Sequence, rows: Sequence[dict], requireme
     ax.legend(fontsize=7)
     for ax, key, label, need in (
         (axes[0, 1], "reduction_pct", "rms reduction at A (%)", None),
-        (axes[1, 0], "gain_margin_db", "upper common-mode gain margin (dB)",
-         requirements.gain_margin_db),
-        (axes[1, 1], "disk_margin_db", "simultaneous input disk margin (+-dB)",
-         requirements.disk_margin_db),
+        (
+            axes[1, 0],
+            "gain_margin_db",
+            "upper common-mode gain margin (dB)",
+            requirements.gain_margin_db,
+        ),
+        (
+            axes[1, 1],
+            "disk_margin_db",
+            "simultaneous input disk margin (+-dB)",
+            requirements.disk_margin_db,
+        ),
     ):
         v = np.array([row.get(key) for row in rows if row.get(key) is not None], float)
         v = v[np.isfinite(v)]
@@ -703,4 +711,36 @@ def plot_clearance(path: Path, points: Sequence, rows: Sequence[dict], requireme
         ax.set_xlabel(label + "; lines: 5/50/95 %")
         ax.set_ylabel("points")
     fig.suptitle(f"clearance over {len(rows)} points of the uncertainty set", fontsize=10)
+    return _save(fig, path)
+
+
+def plot_robust_methods(
+    path: Path, rows: Sequence[dict], required_db: float, shipped: tuple[float, float] | None
+) -> Path:
+    """Reduction at A against the simultaneous input disk margin, one line per robust design
+    family (``control_design.robust_methods``); filled markers: stable at every corner of the
+    uncertainty set; the shipped design starred."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    families = list(dict.fromkeys(r["family"] for r in rows))
+    for i, fam in enumerate(families):
+        pts = sorted(
+            (r["disk_margin_db"], r["reduction_pct"], r["corners_stable"])
+            for r in rows
+            if r["family"] == fam
+        )
+        color = f"C{i}"
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color=color, lw=1, label=fam)
+        for x, y, ok in pts:
+            ax.plot(x, y, "o", color=color, mfc=color if ok else "white", ms=6)
+    ax.axvline(required_db, color="k", ls="--", lw=0.8, label=f"required +-{required_db:g} dB")
+    if shipped is not None:
+        ax.plot(*shipped, "*", color="k", ms=14, label="shipped design (held to requirements)")
+    ax.set_xlabel("simultaneous input disk margin (+-dB)")
+    ax.set_ylabel("rms reduction at A (%)")
+    ax.set_title(
+        "robust designs at the voltage limit; hollow: unstable at a corner of the set", fontsize=9
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     return _save(fig, path)

@@ -42,6 +42,12 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``design``."""
     _add_controller_argument(parser)
     parser.add_argument(
+        "--compare-robust",
+        action="store_true",
+        help="with --out: sweep the robust design methods (reduction against disk margin, "
+        "robust_methods.png; about a minute)",
+    )
+    parser.add_argument(
         "--export",
         type=Path,
         default=None,
@@ -167,9 +173,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             "is likely unstable; check it with tail-buffet simulate"
         )
     if not tuned.controller.full_state:
-        summary["requirements"] = report = requirement_check(cfg, problem).report(
-            tuned.controller
-        )
+        summary["requirements"] = report = requirement_check(cfg, problem).report(tuned.controller)
         if not report["met"]:
             warn(
                 f"control: the {tuned.controller.name} design misses control.requirements: "
@@ -184,7 +188,38 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             str(tradeoff_plot(args.out, cfg, problem)),
             str(margin_plot(args.out, cfg, problem, tuned)),
         ]
+        if args.compare_robust:
+            rows, plot = robust_methods_plot(args.out, cfg, problem, summary)
+            summary["robust_methods"] = rows
+            summary["artifacts"].append(str(plot))
+    elif args.compare_robust:
+        raise ValueError("--compare-robust writes a plot: give --out DIR")
     return summary
+
+
+def robust_methods_plot(out: Path, cfg: TailConfig, problem: ControlProblem, summary):
+    """The robust design families (``control_design.robust_methods``) and their plot."""
+    from ..analysis.plots import plot_robust_methods
+    from ..control_design.robust_methods import compare
+    from ..control_design.tail_design import requirement_check, tuned_controller
+
+    c = cfg.control
+    free = dataclasses.replace(
+        cfg,
+        control=dataclasses.replace(
+            c, controller="dlqg", requirements=dataclasses.replace(c.requirements, enforce=False)
+        ),
+    )
+    base = tuned_controller(free, problem)
+    rows = compare(cfg, problem, base, requirement_check(cfg, problem))
+    disk = summary.get("requirements", {}).get("disk_margins") or {}
+    shipped = None
+    if disk:
+        shipped = (disk["input_simultaneous"]["gain_db"], summary["reduction_pct"])
+    plot = plot_robust_methods(
+        out / "robust_methods.png", rows, c.requirements.disk_margin_db, shipped
+    )
+    return rows, plot
 
 
 def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tuned) -> Path:

@@ -151,13 +151,15 @@ class RequirementCheck:
                 )
             if lo > 0 and -gain_db(lo) < r.gain_margin_db:
                 failed.append(
-                    f"lower common-mode gain margin {gain_db(lo):.1f} dB > -{r.gain_margin_db:g} dB"
+                    f"lower common-mode gain margin {gain_db(lo):.1f} dB > "
+                    f"-{r.gain_margin_db:g} dB"
                 )
             sim, one = dm.input_simultaneous, dm.input_loop_at_a_time
             if sim.gain_db < r.disk_margin_db:
                 failed.append(
                     f"simultaneous input disk margin +-{sim.gain_db:.1f} dB "
-                    f"(+-{sim.phase_deg:.0f} deg at {sim.freq_hz:.3g} Hz) < +-{r.disk_margin_db:g} dB"
+                    f"(+-{sim.phase_deg:.0f} deg at {sim.freq_hz:.3g} Hz) < "
+                    f"+-{r.disk_margin_db:g} dB"
                 )
             if one.gain_db < r.loop_gain_margin_db or one.phase_deg < r.loop_phase_margin_deg:
                 failed.append(

@@ -410,10 +410,10 @@ def discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Contro
 
 @dataclass(frozen=True, eq=False)
 class RobustWeights:
-    """What the robust discrete LQG needs beyond the dlqg's (:func:`robust_discrete_lqg_controller`):
-    the uncertain parameters' directions dA/ds of the continuous plant with their rms errors
-    over the set, the per-patch gains' rms error, the errors' persistence tau (s), and the
-    frequency-shaped control weight (corner, Hz; weight relative to R)."""
+    """What the robust discrete LQG (:func:`robust_discrete_lqg_controller`) needs beyond the
+    dlqg's: the uncertain parameters' directions dA/ds of the continuous plant with their rms
+    errors over the set, the per-patch gains' rms error, the errors' persistence tau (s), and
+    the frequency-shaped control weight (corner, Hz; weight relative to R)."""
 
     directions: tuple[tuple[np.ndarray, float], ...] = ()
     patch_error: float = 0.0
@@ -421,6 +421,9 @@ class RobustWeights:
     shaping_hz: float = 1.0
     shaping_weight: float = 0.0
     iterations: int = 3  # redesigns with the last design's own state covariance
+    #: Loop-transfer recovery at the plant input (Doyle and Stein, IEEE TAC 26, 1981): the
+    #: variance (V^2 per sample) of fictitious voltage noise the filter assumes (0: none).
+    input_noise: float = 0.0
 
 
 def _model_derivatives(plant: Plant, dA: np.ndarray, dt: float) -> np.ndarray:
@@ -445,7 +448,9 @@ def _model_covariance(A, B, C, Qw, Rv, ctrl: "Controller") -> np.ndarray:
     G = np.block([[np.eye(N), B @ ctrl.Dc], [np.zeros((nc, N)), ctrl.Bc]])
     W = G @ scipy.linalg.block_diag(Qw, Rv) @ G.T
     if np.max(np.abs(np.linalg.eigvals(Phi))) >= 1.0:
-        raise np.linalg.LinAlgError("rdlqg: a design of the iteration does not stabilise its model")
+        raise np.linalg.LinAlgError(
+            "rdlqg: a design of the iteration does not stabilise its model"
+        )
     X = scipy.linalg.solve_discrete_lyapunov(Phi, 0.5 * (W + W.T))[:N, :N]
     return 0.5 * (X + X.T)
 
@@ -501,14 +506,14 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
 
     def controller(X: np.ndarray | None) -> Controller:
         Qf = Qw.copy()
+        if weights_.input_noise:
+            Qf[:n, :n] += weights_.input_noise * Gamma @ Gamma.T
         if X is not None:
             scale = 2 * weights_.correlation_time / dt
             for D, sigma in terms:
                 Qf += scale * sigma**2 * D @ X @ D.T
             if weights_.patch_error and delay:
-                Qf[:n, :n] += (
-                    scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
-                )
+                Qf[:n, :n] += scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
         Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((m, m)))
         P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, Qf_a, Rv)
         M = np.linalg.solve(Ca @ P @ Ca.T + Rv, Ca @ P).T

@@ -133,8 +133,12 @@ def requirement_check(config: TailConfig, problem: ControlProblem) -> Requiremen
 
 
 def design_key(config: TailConfig, problem: ControlProblem, name: str) -> str:
-    """The cache key of the tuned design ``name`` of ``config`` on ``problem``'s plant."""
+    """The cache key of the tuned design ``name`` of ``config`` on ``problem``'s plant (the
+    config's own ``control.controller`` left out: it names the default, not this design)."""
     s = config.simulation
+    config = dataclasses.replace(
+        config, control=dataclasses.replace(config.control, controller=name)
+    )
     return section_hash(
         config,
         DESIGN_SECTIONS,

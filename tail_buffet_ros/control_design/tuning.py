@@ -484,7 +484,7 @@ def spend_budgets(
 
 HOLD_STEPS = 7  # bisections of log rho between a design that meets the requirements and one
 # that does not: the boundary to 0.5 % in rho (the reduction then within about 0.05 points)
-HOLD_REACH = 2.0 ** 12  # how much lighter than the voltage-bounded design the search may go
+HOLD_REACH = 2.0**12  # how much lighter than the voltage-bounded design the search may go
 
 
 def hold_to(

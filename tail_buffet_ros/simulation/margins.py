@@ -199,7 +199,7 @@ def _responses(dplant: DiscretePlant, dctrl: DiscreteController, delay: int, f: 
 
     p, m = dplant.C_meas.shape[0], dplant.Gamma.shape[1]
     G = frf(dplant.Phi, dplant.Gamma, dplant.C_meas, np.zeros((p, m)))
-    G = G * (z ** -delay)[:, None, None]
+    G = G * (z**-delay)[:, None, None]
     K = frf(dctrl.Ad, dctrl.Bd, dctrl.Cd, dctrl.Dd)
     return G, K
 

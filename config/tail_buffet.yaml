@@ -185,13 +185,19 @@ control:
     enforce: true
   # The rdlqg: its Kalman filter carries the state-dependent noise of these parameters' errors
   # (rms over the uncertainty set, persistence correlation_time_s), and its cost weights the
-  # voltages below shaping_hz (a first-order low-pass) shaping_weight times more: the
-  # quasi-static loop, which the velocity sensors cannot see, limited the dlqg's margins.
+  # voltages below shaping_hz (a first-order low-pass) shaping_weight times more (the
+  # quasi-static loop, which the velocity sensors cannot see, limited the dlqg's margins) and
+  # those above rolloff_hz rolloff_weight times more (the modes the model leaves out: without,
+  # the disk margin with twice the modes was 2.1 dB at 173 Hz). Chosen on this tail among
+  # tau 0.15-0.45 s, weights 6-15 and 2-5 as the best reduction at the voltage limit that keeps
+  # every requirement with slack (+-6.5 dB against 6).
   robust:
-    correlation_time_s: 0.15
+    correlation_time_s: 0.45
     parameters: [stiffness_scale]
     shaping_hz: 1.0
-    shaping_weight: 6.0
+    shaping_weight: 8.0
+    rolloff_hz: 100.0
+    rolloff_weight: 3.0
 
 simulation:
   rate_hz: 1000.0            # controller and plant sample rate

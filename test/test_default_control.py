@@ -83,6 +83,10 @@ def test_the_flagship_keeps_the_margins_and_clears_the_corners(designs):
     assert disk["input_simultaneous"]["phase_deg"] >= 36.8
     assert disk["input_loop_at_a_time"]["gain_db"] >= 6.0
     assert disk["input_loop_at_a_time"]["phase_deg"] >= 45.0
+    # The margins hold with twice the modes too (the roll-off keeps the loop off them).
+    spill = report["spillover_margins"]
+    assert spill["n_modes"] == 12 and spill["gain_margin_db"] >= 6.0
+    assert spill["disk_margins"]["input_simultaneous"]["gain_db"] >= 6.0
     modes = [x["n_modes"] for x in report["robust_stability"]]
     assert modes == [6, 12]
     assert all(x["worst_spectral_radius"] <= 0.999 for x in report["robust_stability"])

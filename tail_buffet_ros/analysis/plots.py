@@ -717,15 +717,16 @@ def plot_clearance(path: Path, points: Sequence, rows: Sequence[dict], requireme
 def plot_robust_methods(
     path: Path, rows: Sequence[dict], required_db: float, shipped: tuple[float, float] | None
 ) -> Path:
-    """Reduction at A against the simultaneous input disk margin, one line per robust design
-    family (``control_design.robust_methods``); filled markers: stable at every corner of the
-    uncertainty set; the shipped design starred."""
+    """Reduction at A against the simultaneous input disk margin (the least with the retained
+    and with the spillover plant's modes), one line per robust design family
+    (``control_design.robust_methods``); filled markers: stable at every corner of the
+    uncertainty set; the shipped design (its per-patch budgets spent) starred."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 5))
     families = list(dict.fromkeys(r["family"] for r in rows))
     for i, fam in enumerate(families):
         pts = sorted(
-            (r["disk_margin_db"], r["reduction_pct"], r["corners_stable"])
+            (r["least_disk_margin_db"], r["reduction_pct"], r["corners_stable"])
             for r in rows
             if r["family"] == fam
         )
@@ -735,11 +736,13 @@ def plot_robust_methods(
             ax.plot(x, y, "o", color=color, mfc=color if ok else "white", ms=6)
     ax.axvline(required_db, color="k", ls="--", lw=0.8, label=f"required +-{required_db:g} dB")
     if shipped is not None:
-        ax.plot(*shipped, "*", color="k", ms=14, label="shipped design (held to requirements)")
-    ax.set_xlabel("simultaneous input disk margin (+-dB)")
+        ax.plot(*shipped, "*", color="k", ms=14, label="shipped design (per-patch budgets)")
+    ax.set_xlabel("simultaneous input disk margin, the least with 6 and with 12 modes (+-dB)")
     ax.set_ylabel("rms reduction at A (%)")
     ax.set_title(
-        "robust designs at the voltage limit; hollow: unstable at a corner of the set", fontsize=9
+        "designs at the voltage limit, one weight for all patches; hollow: unstable at a corner "
+        "of the uncertainty set",
+        fontsize=9,
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

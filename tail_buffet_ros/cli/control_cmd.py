@@ -201,21 +201,17 @@ def robust_methods_plot(out: Path, cfg: TailConfig, problem: ControlProblem, sum
     """The robust design families (``control_design.robust_methods``) and their plot."""
     from ..analysis.plots import plot_robust_methods
     from ..control_design.robust_methods import compare
-    from ..control_design.tail_design import requirement_check, tuned_controller
+    from ..control_design.tail_design import requirement_check
 
     c = cfg.control
-    free = dataclasses.replace(
-        cfg,
-        control=dataclasses.replace(
-            c, controller="dlqg", requirements=dataclasses.replace(c.requirements, enforce=False)
-        ),
-    )
-    base = tuned_controller(free, problem)
-    rows = compare(cfg, problem, base, requirement_check(cfg, problem))
-    disk = summary.get("requirements", {}).get("disk_margins") or {}
+    rows = compare(cfg, problem, requirement_check(cfg, problem))
+    req = summary.get("requirements") or {}
     shipped = None
-    if disk:
-        shipped = (disk["input_simultaneous"]["gain_db"], summary["reduction_pct"])
+    if req.get("disk_margins"):
+        least = [req["disk_margins"]["input_simultaneous"]["gain_db"]]
+        if (req.get("spillover_margins") or {}).get("disk_margins"):
+            least.append(req["spillover_margins"]["disk_margins"]["input_simultaneous"]["gain_db"])
+        shipped = (min(least), summary["reduction_pct"])
     plot = plot_robust_methods(
         out / "robust_methods.png", rows, c.requirements.disk_margin_db, shipped
     )

@@ -467,7 +467,7 @@ class RobustDesign:
 
     #: The persistence (s) of the parameter errors the filter's state-dependent noise stands
     #: for: its intensity is 2 sigma^2 tau for a parameter of rms error sigma over the set.
-    correlation_time_s: float = spec(0.15, lo=0, hi=100, unit="s")
+    correlation_time_s: float = spec(0.45, lo=0, hi=100, unit="s")
     #: Parameters whose errors the filter carries (of the uncertainty set).
     parameters: tuple[str, ...] = spec(
         ("stiffness_scale",), choices=("stiffness_scale", "damping_scale", "patch_scale")
@@ -475,7 +475,11 @@ class RobustDesign:
     #: Frequency-shaped control weight: the voltages' first-order low-pass at this corner is
     #: weighted by ``shaping_weight`` times R (0: none).
     shaping_hz: float = spec(1.0, lo=0, lo_open=True, unit="Hz")
-    shaping_weight: float = spec(6.0, lo=0, hi=1e6)
+    shaping_weight: float = spec(8.0, lo=0, hi=1e6)
+    #: Roll-off: the voltages above this corner (a first-order high-pass) weighted
+    #: ``rolloff_weight`` times R (0: none), keeping the loop's gain off the modes left out.
+    rolloff_hz: float = spec(100.0, lo=0, lo_open=True, unit="Hz")
+    rolloff_weight: float = spec(3.0, lo=0, hi=1e6)
 
 
 @dataclass(frozen=True)

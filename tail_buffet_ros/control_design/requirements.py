@@ -6,6 +6,10 @@ Checked on the loop that runs (``simulation.rate_hz``, ``delay_samples``; ``simu
 - common-mode gain margins, both ways, >= ``gain_margin_db``;
 - the simultaneous input disk margin >= ``disk_margin_db`` and the loop-at-a-time ones >=
   ``loop_gain_margin_db`` and ``loop_phase_margin_deg``;
+- both on the plant of the retained modes and on the spillover plant (``spillover_factor`` times
+  the modes: a flight system's margins hold on its fullest model, where the modes a design
+  leaves out are; the default rdlqg without a roll-off kept 6.3 dB on the one and 2.1 dB, at
+  173 Hz, on the other, and a clearance point combining the set's errors was unstable there);
 - spectral radius <= ``max_spectral_radius`` at every corner of the set (stiffness, damping,
   common-mode actuator effectiveness, airspeed: :func:`uncertainty.corners`), on the plant of
   the retained modes and on the spillover plant with ``spillover_factor`` times as many.
@@ -74,7 +78,8 @@ class RequirementCheck:
             ]
         return self._plants[key]
 
-    def _spillover_problem(self):
+    def spillover_problem(self):
+        """The spillover problem (built on first use), or None where it is not evaluated."""
         if self._spillover is None:
             return None
         big = self._spillover()
@@ -95,13 +100,13 @@ class RequirementCheck:
                 break
         return RobustStability(worst, where, problem.plant.n_modes, len(plants))
 
-    def _gain_ok(self, ctrl: Controller) -> bool:
-        lo, hi = self.margins.gain_margins(self.problem.plant, ctrl)
+    def _gain_ok(self, plant: Plant, ctrl: Controller) -> bool:
+        lo, hi = self.margins.gain_margins(plant, ctrl)
         need = 10 ** (self.req.gain_margin_db / 20)
         return bool(hi >= need and lo <= 1 / need)
 
-    def _disk_ok(self, ctrl: Controller) -> bool:
-        dm = self.margins.disk_margins(self.problem.plant, ctrl)
+    def _disk_ok(self, plant: Plant, ctrl: Controller) -> bool:
+        dm = self.margins.disk_margins(plant, ctrl)
         r = self.req
         return bool(
             dm.input_simultaneous.alpha >= margin_alpha(r.disk_margin_db)
@@ -109,78 +114,102 @@ class RequirementCheck:
             >= max(margin_alpha(r.loop_gain_margin_db), phase_alpha(r.loop_phase_margin_deg))
         )
 
+    def _meets(self, problem, ctrl: Controller) -> bool:
+        limit = self.req.max_spectral_radius
+        return bool(
+            self._gain_ok(problem.plant, ctrl)
+            and self.robust_stability(ctrl, problem, stop=limit).radius <= limit
+            and self._disk_ok(problem.plant, ctrl)
+        )
+
     def __call__(self, ctrl: Controller) -> bool:
-        """Whether ``ctrl`` meets every requirement (cheapest checks first)."""
+        """Whether ``ctrl`` meets every requirement (cheapest checks first): the margins and the
+        corners on the design's plant, then on the spillover plant (the margins of a flight
+        system hold on its fullest model: there the modes the design leaves out are)."""
         hit = self._verdicts.get(id(ctrl))
         if hit is not None and hit[0] is ctrl:
             return hit[1]
-        limit = self.req.max_spectral_radius
-        ok = (
-            self._gain_ok(ctrl)
-            and self.robust_stability(ctrl, stop=limit).radius <= limit
-            and self._disk_ok(ctrl)
-        )
+        ok = self._meets(self.problem, ctrl)
         if ok:
-            big = self._spillover_problem()
-            ok = big is None or self.robust_stability(ctrl, big, stop=limit).radius <= limit
+            big = self.spillover_problem()
+            ok = big is None or self._meets(big, ctrl)
         if len(self._verdicts) > 64:
             self._verdicts.clear()
         self._verdicts[id(ctrl)] = (ctrl, bool(ok))
         return bool(ok)
 
+    def _margin_failures(self, plant: Plant, ctrl: Controller, where: str):
+        """(gain margins, disk margins or None, what misses) on ``plant``."""
+        r = self.req
+        lo, hi = self.margins.gain_margins(plant, ctrl)
+        if np.isnan(hi):
+            return (lo, hi), None, [f"the sampled loop {where} is unstable"]
+        dm = self.margins.disk_margins(plant, ctrl)
+        failed = []
+        if gain_db(hi) < r.gain_margin_db:
+            failed.append(
+                f"upper common-mode gain margin {gain_db(hi):.1f} dB < {r.gain_margin_db:g} dB "
+                f"{where}"
+            )
+        if lo > 0 and -gain_db(lo) < r.gain_margin_db:
+            failed.append(
+                f"lower common-mode gain margin {gain_db(lo):.1f} dB > "
+                f"-{r.gain_margin_db:g} dB {where}"
+            )
+        sim, one = dm.input_simultaneous, dm.input_loop_at_a_time
+        if sim.gain_db < r.disk_margin_db:
+            failed.append(
+                f"simultaneous input disk margin +-{sim.gain_db:.1f} dB "
+                f"(+-{sim.phase_deg:.0f} deg at {sim.freq_hz:.3g} Hz) < "
+                f"+-{r.disk_margin_db:g} dB {where}"
+            )
+        if one.gain_db < r.loop_gain_margin_db or one.phase_deg < r.loop_phase_margin_deg:
+            failed.append(
+                f"loop-at-a-time input disk margin +-{one.gain_db:.1f} dB / "
+                f"+-{one.phase_deg:.0f} deg at {one.freq_hz:.3g} Hz < +-"
+                f"{r.loop_gain_margin_db:g} dB / +-{r.loop_phase_margin_deg:g} deg {where}"
+            )
+        return (lo, hi), dm, failed
+
     def report(self, ctrl: Controller) -> dict[str, object]:
         """Every figure and the verdict: ``gain_margin_db`` (upper), ``lower_gain_margin_db``
-        (None: no lower limit), ``disk_margins``,
-        ``robust_stability`` (the retained modes' corners, the spillover plant's), ``met`` and
+        (None: no lower limit) and ``disk_margins`` of the design's plant, the same of the
+        spillover plant under ``spillover_margins`` (None: not evaluated), ``robust_stability``
+        (the corners with the retained modes and with the spillover plant's), ``met`` and
         ``failed`` (what misses, with its figure and the requirement)."""
-        r, plant = self.req, self.problem.plant
-        lo, hi = self.margins.gain_margins(plant, ctrl)
-        stable = not np.isnan(hi)
-        dm = self.margins.disk_margins(plant, ctrl) if stable else None
+        r, modal = self.req, self.problem.aero.modal
+        names = (modal.patch_names, modal.sensor_names)
+        n = self.problem.plant.n_modes
+        (lo, hi), dm, failed = self._margin_failures(
+            self.problem.plant, ctrl, f"with the {n} retained modes"
+        )
         rs = [self.robust_stability(ctrl)]
-        big = self._spillover_problem()
+        big = self.spillover_problem()
+        spill = None
         if big is not None:
+            (blo, bhi), bdm, bfailed = self._margin_failures(
+                big.plant, ctrl, f"with {big.plant.n_modes} modes"
+            )
+            failed += bfailed
             rs.append(self.robust_stability(ctrl, big))
-        failed = []
-        if not stable:
-            failed.append("the nominal sampled loop is unstable")
-        else:
-            if gain_db(hi) < r.gain_margin_db:
-                failed.append(
-                    f"upper common-mode gain margin {gain_db(hi):.1f} dB < {r.gain_margin_db:g} dB"
-                )
-            if lo > 0 and -gain_db(lo) < r.gain_margin_db:
-                failed.append(
-                    f"lower common-mode gain margin {gain_db(lo):.1f} dB > "
-                    f"-{r.gain_margin_db:g} dB"
-                )
-            sim, one = dm.input_simultaneous, dm.input_loop_at_a_time
-            if sim.gain_db < r.disk_margin_db:
-                failed.append(
-                    f"simultaneous input disk margin +-{sim.gain_db:.1f} dB "
-                    f"(+-{sim.phase_deg:.0f} deg at {sim.freq_hz:.3g} Hz) < "
-                    f"+-{r.disk_margin_db:g} dB"
-                )
-            if one.gain_db < r.loop_gain_margin_db or one.phase_deg < r.loop_phase_margin_deg:
-                failed.append(
-                    f"loop-at-a-time input disk margin +-{one.gain_db:.1f} dB / "
-                    f"+-{one.phase_deg:.0f} deg at {one.freq_hz:.3g} Hz < +-"
-                    f"{r.loop_gain_margin_db:g} dB / +-{r.loop_phase_margin_deg:g} deg"
-                )
+            spill = {
+                "n_modes": big.plant.n_modes,
+                "gain_margin_db": gain_db(bhi),
+                "lower_gain_margin_db": gain_db(blo) if blo > 0 else None,
+                "disk_margins": bdm.summary(*names) if bdm is not None else None,
+            }
         for x in rs:
             if x.radius > r.max_spectral_radius:
                 failed.append(
                     f"spectral radius {x.radius:.5f} > {r.max_spectral_radius:g} with "
                     f"{x.n_modes} modes at {x.where.label()}"
                 )
-        names = self.problem.aero.modal
         return {
             "gain_margin_db": gain_db(hi),
             # None: stable down to zero actuator effectiveness (no lower limit).
             "lower_gain_margin_db": gain_db(lo) if lo > 0 else None,
-            "disk_margins": (
-                dm.summary(names.patch_names, names.sensor_names) if dm is not None else None
-            ),
+            "disk_margins": dm.summary(*names) if dm is not None else None,
+            "spillover_margins": spill,
             "robust_stability": [x.summary() for x in rs],
             "met": not failed,
             "failed": failed,

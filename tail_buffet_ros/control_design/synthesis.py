@@ -343,11 +343,14 @@ def _delayed_model(plant: Plant, sampling: Sampling):
     return A, B, scipy.linalg.block_diag(L @ L.T, pad), scipy.linalg.block_diag(Q, pad)
 
 
-def _dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """K = (R + B^T P B)^-1 B^T P A of the discrete Riccati equation (scipy's solver: slycot's
-    SG02AD, under ``control.dlqr``, fails on the delay state's zero eigenvalues here)."""
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+def _dlqr(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray | None = None
+) -> np.ndarray:
+    """K = (R + B^T P B)^-1 (B^T P A + S^T) of the discrete Riccati equation with the cost's
+    cross term 2 x^T S u (scipy's solver: slycot's SG02AD, under ``control.dlqr``, fails on the
+    delay state's zero eigenvalues here)."""
+    P = scipy.linalg.solve_discrete_are(A, B, Q, R, s=S)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + (0 if S is None else S.T))
 
 
 def discrete_lqr_controller(plant: Plant, rho, sampling: Sampling) -> Controller:
@@ -417,10 +420,14 @@ class RobustWeights:
 
     directions: tuple[tuple[np.ndarray, float], ...] = ()
     patch_error: float = 0.0
-    correlation_time: float = 0.15
+    correlation_time: float = 0.45
     shaping_hz: float = 1.0
     shaping_weight: float = 0.0
-    iterations: int = 3  # redesigns with the last design's own state covariance
+    #: Roll-off: the voltages above this corner (Hz; V minus its first-order low-pass) weighted
+    #: ``rolloff_weight`` times R (0: none), to keep the loop's gain off the modes left out.
+    rolloff_hz: float = 100.0
+    rolloff_weight: float = 0.0
+    iterations: int = 2  # redesigns with the last design's own state covariance
     #: Loop-transfer recovery at the plant input (Doyle and Stein, IEEE TAC 26, 1981): the
     #: variance (V^2 per sample) of fictitious voltage noise the filter assumes (0: none).
     input_noise: float = 0.0
@@ -462,7 +469,9 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
     - **Frequency-shaped cost**: J = sum z_A^2 + V^T R V + w^T (c R) w with w the voltages'
       first-order low-pass at ``shaping_hz`` (w_k+1 = a w_k + (1 - a) V_k, a = exp(-2 pi f dt)),
       a controller state it knows exactly: the quasi-static loop, which velocity sensors do not
-      see and which limited the dlqg's margins (a pole pair at 0.8 Hz), costs c R more.
+      see and which limited the dlqg's margins (a pole pair at 0.8 Hz), costs c R more; with a
+      roll-off, the voltages above ``rolloff_hz`` (V minus its low-pass there) cost c_r R more,
+      which keeps the loop's gain off the structural modes the model leaves out (spillover).
     - **Sensitivity-weighted filter**: for each uncertain parameter s_i of rms error sigma_i
       over the set, the model error (dF/ds_i) z delta_i, with F = [Phi, Gamma] and delta_i white
       of intensity 2 sigma_i^2 tau (an error of persistence tau), is process noise of covariance
@@ -478,14 +487,27 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
     n, N, m = plant.n_states, A.shape[0], B.shape[1]
     dt = sampling.dt
     _, R = weights(plant, rho)
-    # The shaping state w (m): a controller state, noise-free, weighted by c R.
-    a = float(np.exp(-2 * np.pi * weights_.shaping_hz * dt))
-    Aa = scipy.linalg.block_diag(A, a * np.eye(m))
-    Ba = np.vstack([B, (1 - a) * np.eye(m)])
-    Qa = scipy.linalg.block_diag(Q, weights_.shaping_weight * R)
-    K = _dlqr(Aa, Ba, Qa, R)
+    # The shaping states (controller states, noise-free): w, the low-pass at shaping_hz,
+    # weighted by c R; with a roll-off, h, the low-pass at rolloff_hz, and V - h (what is above
+    # it) weighted by c_r R, so J gains V^T c_r R V - 2 V^T c_r R h + h^T c_r R h.
+    lows = [(weights_.shaping_hz, weights_.shaping_weight)]
+    if weights_.rolloff_weight:
+        lows.append((weights_.rolloff_hz, 0.0))
+    poles = [float(np.exp(-2 * np.pi * f * dt)) for f, _ in lows]
+    Aa = scipy.linalg.block_diag(A, *(p * np.eye(m) for p in poles))
+    Ba = np.vstack([B, *((1 - p) * np.eye(m) for p in poles)])
+    Qa = scipy.linalg.block_diag(Q, *(c * R for _, c in lows))
+    R_total, cross = R, None
+    if weights_.rolloff_weight:
+        Wr = weights_.rolloff_weight * R
+        Qa[-m:, -m:] += Wr
+        R_total = R + Wr
+        cross = np.zeros((Aa.shape[0], m))
+        cross[-m:] = -Wr
+    K = _dlqr(Aa, Ba, Qa, R_total, cross)
+    n_shaping = Aa.shape[0] - N
     C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], N - n))])
-    Ca = np.hstack([C, np.zeros((C.shape[0], m))])
+    Ca = np.hstack([C, np.zeros((C.shape[0], n_shaping))])
     Rv = (sensor_noise / dt) * np.eye(C.shape[0])
     Phi, Gamma, _ = plant_dynamics(plant, dt)
     delay = bool(sampling.delay_samples)
@@ -514,7 +536,7 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
                 Qf += scale * sigma**2 * D @ X @ D.T
             if weights_.patch_error and delay:
                 Qf[:n, :n] += scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
-        Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((m, m)))
+        Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((n_shaping, n_shaping)))
         P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, Qf_a, Rv)
         M = np.linalg.solve(Ca @ P @ Ca.T + Rv, Ca @ P).T
         closed = Aa - Ba @ K

@@ -74,9 +74,9 @@ DESIGN_SECTIONS = (
     "control",
     "uncertainty",
 )
-DESIGN_SCHEMA = "design-8"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
-# 6: the root-finding tuner; 7: a gain margin where stability bounds the control; 8: held to
-# control.requirements over the uncertainty set, what bounds it (Tuned.bound)
+DESIGN_SCHEMA = "design-9"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
+# 6: the root-finding tuner; 7: a gain margin where stability bounds the control; 8-9: held
+# to control.requirements over the uncertainty set, what bounds it (Tuned.bound)
 #: The schemas of the models a design is tuned on: a change of how one is computed (a new fit)
 #: changes the design too, though no config section does.
 UPSTREAM_SCHEMAS = "|".join((FE_SCHEMA, GAF_SCHEMA, RFA_SCHEMA, FILTER_SCHEMA))
@@ -114,6 +114,8 @@ def robust_weights(config: TailConfig, problem: ControlProblem) -> RobustWeights
         correlation_time=r.correlation_time_s,
         shaping_hz=r.shaping_hz,
         shaping_weight=r.shaping_weight,
+        rolloff_hz=r.rolloff_hz,
+        rolloff_weight=r.rolloff_weight,
     )
 
 

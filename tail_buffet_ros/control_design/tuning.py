@@ -482,8 +482,8 @@ def spend_budgets(
     return dataclasses.replace(best, shared_reduction=tuned.reduction)
 
 
-HOLD_STEPS = 7  # bisections of log rho between a design that meets the requirements and one
-# that does not: the boundary to 0.5 % in rho (the reduction then within about 0.05 points)
+HOLD_STEPS = 5  # bisections of log rho between a design that meets the requirements and one
+# that does not: the boundary to 2.2 % in rho (the reduction then within about 0.1 point)
 HOLD_REACH = 2.0**12  # how much lighter than the voltage-bounded design the search may go
 
 

@@ -229,8 +229,13 @@ def _percentiles(values: list[float]) -> dict[str, float] | None:
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
     if not v.size:
         return None
-    p5, p50, p95 = np.percentile(v, [5, 50, 95])
+    p5, p50, p95 = (float(x) for x in np.percentile(v, [5, 50, 95]))
     return {"min": float(v.min()), "p5": p5, "p50": p50, "p95": p95, "max": float(v.max())}
+
+
+def _pct(fraction: float) -> str:
+    """A fraction as a percentage that never rounds a miss to 100 %."""
+    return "100 %" if fraction == 1.0 else f"{min(100 * fraction, 99.9):.1f} %"
 
 
 def summarize(config: TailConfig, name: str, result: Clearance) -> dict[str, Any]:
@@ -273,21 +278,22 @@ def summarize(config: TailConfig, name: str, result: Clearance) -> dict[str, Any
     out["disk_margin_met_fraction"] = float(np.mean(np.asarray(dm) >= req.disk_margin_db))
     out["cleared"] = bool(ok)
     red = out["reduction_pct"]
+    worst = f"worst {out['worst_spectral_radius']:.5f} at {out['worst_point']}"
     spill = ""
     if "spillover_within_radius_fraction" in out:
         spill = (
-            f", {100 * out['spillover_within_radius_fraction']:.0f} % with "
-            f"{config.uncertainty.spillover_factor}x the modes"
+            f"; {_pct(out['spillover_within_radius_fraction'])} with "
+            f"{config.uncertainty.spillover_factor}x the modes (worst "
+            f"{out['spillover_worst_spectral_radius']:.5f} at {out['spillover_worst_point']})"
         )
     out["verdict"] = (
         f"{name} {'CLEARED' if ok else 'NOT CLEARED'} over {n} points of the uncertainty set: "
-        f"{100 * out['within_radius_fraction']:.0f} % within spectral radius "
-        f"{req.max_spectral_radius:g}{spill} (worst {out['worst_spectral_radius']:.5f} at "
-        f"{out['worst_point']}); reduction "
+        f"{_pct(out['within_radius_fraction'])} within spectral radius "
+        f"{req.max_spectral_radius:g} ({worst}){spill}; reduction "
         + (f"{red['min']:.1f}-{red['max']:.1f} % (median {red['p50']:.1f} %)" if red else "none")
-        + f"; gain margin >= {req.gain_margin_db:g} dB at "
-        f"{100 * out['gain_margin_met_fraction']:.0f} %, disk margin >= "
-        f"{req.disk_margin_db:g} dB at {100 * out['disk_margin_met_fraction']:.0f} % of them"
+        + f"; at these points the gain margin is >= {req.gain_margin_db:g} dB at "
+        f"{100 * out['gain_margin_met_fraction']:.0f} %, the disk margin >= "
+        f"{req.disk_margin_db:g} dB at {100 * out['disk_margin_met_fraction']:.0f} %"
     )
     return out
 

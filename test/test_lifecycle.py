@@ -99,17 +99,17 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     """A lockstep run that starts on dlqg and is switched to lqg, then off, by setting the
     ``controller`` parameter while it runs: the recording equals the offline loop (the same
     plant and SwitchingController, switched at the samples the node reports) to 1e-9, and the
-    largest sample-to-sample voltage change across each switch is within one sample's normal
-    change (the 99th percentile of the steady loop's before it), and the switch to off made
-    at once changes them more than its crossfade."""
+    largest sample-to-sample voltage change across each switch is within 1.5 times one
+    sample's normal change (the 99th percentile of the steady loop's before it), and the switch
+    to off made at once changes them more than its crossfade."""
     cfg, dplant, ctrl = designs
     env = ros_env()
     cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
-    cmd += ["--json", "-q", "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "2"]
+    cmd += ["--json", "-q", "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "4"]
     cmd += ["--controller", "dlqg"]
     sil = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        answers = run_script(PROBE, env, "switch", "/tail", "0.8:lqg", "1.4:off", timeout=180)
+        answers = run_script(PROBE, env, "switch", "/tail", "0.5:lqg", "3.0:off", timeout=180)
         stdout, stderr = sil.communicate(timeout=300)
     finally:
         if sil.poll() is None:
@@ -117,15 +117,17 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     assert sil.returncode == 0, stderr[-3000:]
     assert all(a["successful"] for a in answers["answers"]), answers
     summary = json.loads(stdout)
-    assert summary["lost_commands"] == 0 and summary["n_samples"] == 2000
+    assert summary["lost_commands"] == 0 and summary["n_samples"] == 4000
     switches = _switches((tmp_path / "logs" / "controller_node.log").read_text())
     assert [n for n, _ in switches] == ["lqg", "off"]
     rate = cfg.simulation.rate_hz
     k_switch = [int(round(t * rate)) for _, t in switches]
     # Each applied after its request and before the next one, the last with room for its
     # crossfade (lockstep runs as fast as the nodes do, so how many samples pass while the node
-    # loads the design depends on the machine's load).
-    assert 800 <= k_switch[0] < 1400 <= k_switch[1] < 2000 - RAMP - 10, k_switch
+    # loads the design depends on the machine's load and its threads' turns: here 3 to 1416
+    # samples to load the lqg, so the requests are 2500 apart).
+    assert 500 <= k_switch[0] < 3000 <= k_switch[1] < 4000 - RAMP - 10, k_switch
+    assert k_switch[1] - k_switch[0] > RAMP + 50, k_switch  # a steady stretch of lqg between
 
     m = read_recording(tmp_path / "sil.mcap").monitor
     n = len(m.t)
@@ -153,15 +155,41 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
         """The largest patch's voltage change from each sample to the next over [k0, k1)."""
         return np.abs(np.diff(v[k0:k1], axis=0)).max(axis=1)
 
-    # One sample's normal change: the 99th percentile of the steady dlqg loop's steps before.
-    normal = np.percentile(steps(m.V, k_switch[0] - 400, k_switch[0] + 1), 99)
+    # One sample's normal change: the 99th percentile of the steps of the loop running before
+    # each switch, since the one before it ended its crossfade (the held designs differ in
+    # their voltage levels: dlqg 294 V, lqg more, at 3 sigma). A crossfade's largest step is
+    # the maximum of RAMP + 3 of them, which exceeds that percentile in 1 - 0.99^53 = 41 % of
+    # crossfades that change nothing: bumpless is within 1.5 times it (as the watchdog's
+    # ramp-in is held to; measured 1.2-1.3 times).
+    starts = [max(200, k_switch[0] - 400), k_switch[0] + RAMP + 3]
+    normal = {k: np.percentile(steps(m.V, k0, k + 1), 99) for k0, k in zip(starts, k_switch)}
     across = {k: steps(m.V, k, k + RAMP + 3).max() for k in k_switch}  # applied a sample later
-    assert all(a <= normal for a in across.values()), (across, normal)
+    assert all(across[k] <= 1.5 * normal[k] for k in k_switch), (across, normal)
     # What the crossfade avoids: the switch to off made at once (the loop the same up to it)
-    # drops the voltages to zero in one sample (111-174 V against the crossfade's 43-61 V, two
-    # runs; the switch to lqg made at once is not larger than its crossfade: 87 V against 102 V).
-    k = k_switch[1]
-    _, V_instant = offline((RAMP, 0))
-    instant = steps(V_instant, k, k + RAMP + 3).max()
-    print(f"largest step: steady {normal:.0f} V, crossfades {across}, off at once {instant:.0f} V")
-    assert instant > across[k]
+    # drops the voltages to zero in one sample. How far depends on the voltages at that sample,
+    # so the offline loop (equal to the recording, above) is switched to off at 12 samples of
+    # the steady lqg stretch, at once and with the crossfade: the median step at once is the
+    # larger (measured 1.45 and 2.3 times, in two runs).
+    k0, k1 = k_switch[0] + RAMP + 3, k_switch[1]
+    at_once, faded = [], []
+    for k in np.linspace(k0, k1 - 1, 12).astype(int):
+        for ramp, out in ((0, at_once), (RAMP, faded)):
+            plan_k = [k_switch[0], int(k)]
+            loop = SwitchingController(ctrl["dlqg"], voltage_limiter(cfg), RAMP)
+            plan = dict(zip(plan_k, zip((ctrl["lqg"], ctrl["off"]), (RAMP, ramp))))
+
+            def command(j: int, y: np.ndarray, loop=loop, plan=plan) -> np.ndarray:
+                if j in plan:
+                    loop.ramp = plan[j][1]
+                    loop.switch(plan[j][0])
+                return loop.command(y)[0]
+
+            _, Vk = lockstep_loop(
+                dplant, cfg.control.voltage_limit, int(k) + RAMP + 4, command, lambda j: xi[j]
+            )
+            out.append(steps(Vk, int(k), int(k) + RAMP + 3).max())
+    print(
+        f"largest step: steady {normal} V, crossfades {across}, off at once (median of 12) "
+        f"{np.median(at_once):.0f} V against {np.median(faded):.0f} V faded"
+    )
+    assert np.median(at_once) > np.median(faded)

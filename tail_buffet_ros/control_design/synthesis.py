@@ -392,22 +392,31 @@ def discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Contro
     C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], A.shape[0] - plant.n_states))])
     Rv = (sensor_noise / sampling.dt) * np.eye(C.shape[0])
 
-    def kalman() -> np.ndarray:
-        P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
-        return np.linalg.solve(C @ P @ C.T + Rv, C @ P).T
+    M = _filter_gain(plant, ("dlqe", sensor_noise, sampling), lambda: _kalman(A, C, Qw, Rv))
+    return _filtered_lqg("dlqg", A, B, C, K, M, rho, sampling.dt)
 
-    M = _filter_gain(plant, ("dlqe", sensor_noise, sampling), kalman)
+
+def _kalman(A: np.ndarray, C: np.ndarray, Qw: np.ndarray, Rv: np.ndarray) -> np.ndarray:
+    """The discrete Kalman filter's gain in its filtered form, M = P C^T (C P C^T + R_v)^-1."""
+    P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
+    return np.linalg.solve(C @ P @ C.T + Rv, C @ P).T
+
+
+def _filtered_lqg(name, A, B, C, K, M, rho, dt) -> Controller:
+    """The discrete LQG of model (A, B, C) in its filtered form: zhat = zbar + M (y - C zbar),
+    V = -K zhat, zbar+ = A zhat + B V; the anti-windup input H = B (the model fed the applied
+    voltage)."""
     closed = A - B @ K
     filtered = np.eye(A.shape[0]) - M @ C
     return Controller(
-        name="dlqg",
+        name=name,
         Ac=closed @ filtered,
         Bc=closed @ M,
         Cc=-K @ filtered,
         Dc=-K @ M,
         rho=rho,
         Hc=B,
-        dt=sampling.dt,
+        dt=dt,
     )
 
 
@@ -537,20 +546,7 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
             if weights_.patch_error and delay:
                 Qf[:n, :n] += scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
         Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((n_shaping, n_shaping)))
-        P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, Qf_a, Rv)
-        M = np.linalg.solve(Ca @ P @ Ca.T + Rv, Ca @ P).T
-        closed = Aa - Ba @ K
-        filtered = np.eye(Aa.shape[0]) - M @ Ca
-        return Controller(
-            name="rdlqg",
-            Ac=closed @ filtered,
-            Bc=closed @ M,
-            Cc=-K @ filtered,
-            Dc=-K @ M,
-            rho=rho,
-            Hc=Ba,
-            dt=dt,
-        )
+        return _filtered_lqg("rdlqg", Aa, Ba, Ca, K, _kalman(Aa, Ca, Qf_a, Rv), rho, dt)
 
     ctrl = controller(None)
     if not terms and not weights_.patch_error:

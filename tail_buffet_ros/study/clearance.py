@@ -184,6 +184,8 @@ def cluster_mapper(client) -> Callable:
     order, the rest cancelled on Ctrl-C or an error."""
     import uuid
 
+    from .run import results_in_order
+
     def mapper(fn, items):
         items = list(items)
         if not items:
@@ -198,12 +200,7 @@ def cluster_mapper(client) -> Callable:
             controller=ctrl_f,
             key=[f"clearance-{run}-{i}" for i in range(len(items))],
         )
-        try:
-            for future in futures:
-                yield future.result()
-        except BaseException:
-            client.cancel(futures)
-            raise
+        yield from results_in_order(client, futures)
 
     return mapper
 

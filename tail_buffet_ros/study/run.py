@@ -381,15 +381,20 @@ def cluster_map(client, name: str = "map") -> Callable[[Callable, Iterable], Ite
         items = list(items)
         run = uuid.uuid4().hex[:8]
         keys = [f"{name}-{run}-{i}" for i in range(len(items))]
-        futures = client.map(fn, items, key=keys)
-        try:
-            for future in futures:
-                yield future.result()
-        except BaseException:
-            client.cancel(futures)
-            raise
+        return results_in_order(client, client.map(fn, items, key=keys))
 
     return mapper
+
+
+def results_in_order(client, futures: list) -> Iterator:
+    """The futures' results in order as they are needed; Ctrl-C or an error cancels the ones
+    not yet taken (on the cluster, not only here)."""
+    try:
+        for future in futures:
+            yield future.result()
+    except BaseException:
+        client.cancel(futures)
+        raise
 
 
 @contextlib.contextmanager

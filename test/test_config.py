@@ -241,3 +241,30 @@ def test_the_default_uncertainty_set_and_requirements(default_raw):
     assert (r.gain_margin_db, r.disk_margin_db, r.loop_phase_margin_deg) == (6.0, 6.0, 45.0)
     assert r.max_spectral_radius == 0.999 and r.enforce
     assert cfg.control.controller == "rdlqg"
+
+
+def test_implausible_tails_are_refused_with_the_field_and_the_range(default_raw, tmp_path):
+    """A tip ten times the root chord (its first mode was 0.25 Hz), reversed damping
+    frequencies, a piezoceramic that couples nothing (1e-300 C/m^2), a key given twice (PyYAML
+    keeps the last one silently) and a missing section (which named 'any finite value')."""
+    g = dict(default_raw["geometry"], tip_chord=10 * default_raw["geometry"]["root_chord"])
+    assert "tail.geometry.tip_chord = 5.0 is invalid; allowed: 0.05 to 1.5 x the root" in _error(
+        raw_with(default_raw, geometry=g)
+    )
+    d = dict(default_raw["damping"], frequencies_hz=[100.0, 10.0])
+    assert "must be two increasing frequencies" in _error(raw_with(default_raw, damping=d))
+    piezo = copy.deepcopy(default_raw["piezo"])
+    piezo["stress_form"]["e"] = [[v * 1e-300 for v in row] for row in piezo["stress_form"]["e"]]
+    assert "tail.piezo.stress_form.e is invalid; allowed: a largest entry of magnitude >= 0.01" in (
+        _error(raw_with(default_raw, piezo=piezo))
+    )
+    missing = {k: v for k, v in default_raw.items() if k != "geometry"}
+    assert "missing key tail.geometry; allowed: a mapping with keys root_chord, tip_chord" in (
+        _error(missing)
+    )
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(
+        default_config_path().read_text().replace("  span: 0.50\n", "  span: 0.50\n  span: 0.9\n")
+    )
+    with pytest.raises(ConfigError, match=r"the key 'span' is given twice \(first on line \d+\)"):
+        load_config(twice)

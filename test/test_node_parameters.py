@@ -41,3 +41,27 @@ def test_bad_values_name_the_parameter_and_the_range(node, values, expected):
     with pytest.raises(Exception) as err:
         build(NODES[node], values, node)
     assert expected in str(err.value) and f"{node}.{next(iter(values))}" in str(err.value)
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_help_prints_usage_and_every_parameter_and_starts_no_node(node, capsys):
+    """``--help`` / ``-h`` (a user's first habit) prints the usage, what the node is and every
+    parameter with its default, exits 0, and never initialises ROS (no node joins the domain)."""
+    import importlib
+
+    import rclpy
+
+    main = importlib.import_module(f"tail_buffet_ros.nodes.{node}").main
+    for flag in ("--help", "-h"):
+        assert main([node, flag]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith(f"usage: {node} [-h] [--ros-args")
+        for name, default, _ in describe(NODES[node]):
+            assert f"  {name} = " in out, name
+        assert not rclpy.ok()
+    # After --ros-args a -h is a ROS argument, not the node's: the node would start (not run
+    # here), so only the node's own arguments ask for help.
+    from tail_buffet_ros.nodes.parameters import wants_help
+
+    assert not wants_help([node, "--ros-args", "-p", "x:=1", "-h"])
+    assert wants_help([node, "-h", "--ros-args", "-p", "x:=1"])

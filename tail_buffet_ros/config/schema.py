@@ -151,6 +151,15 @@ def _convert(path: str, value: Any, hint: Any, meta: Mapping[str, Any]) -> Any:
     raise TypeError(f"schema type {hint!r} at {path} is not supported")
 
 
+def _required(hint: Any, fld: dataclasses.Field) -> str:
+    """What a missing required key takes: a section's keys, a list, or the value's range."""
+    if dataclasses.is_dataclass(hint):
+        return "a mapping with keys " + ", ".join(f.name for f in dataclasses.fields(hint))
+    if typing.get_origin(hint) is tuple:
+        return "a list"
+    return describe_range(fld.metadata) if fld.metadata else "required"
+
+
 def build(cls: type, raw: Any, path: str) -> Any:
     """Build dataclass ``cls`` from mapping ``raw``; ``path`` is the dotted key used in errors."""
     if not isinstance(raw, Mapping):
@@ -171,10 +180,7 @@ def build(cls: type, raw: Any, path: str) -> Any:
         key = f"{path}.{name}"
         if name not in raw:
             if fld.default is dataclasses.MISSING:
-                raise ConfigError(
-                    f"config: missing key {key}; allowed: "
-                    f"{describe_range(fld.metadata) if fld.metadata else 'required'}"
-                )
+                raise ConfigError(f"config: missing key {key}; allowed: {_required(hints[name], fld)}")
             continue
         kwargs[name] = _convert(key, raw[name], hints[name], fld.metadata)
     try:

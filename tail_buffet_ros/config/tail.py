@@ -35,6 +35,9 @@ Matrix = tuple[tuple[float, ...], ...]
 MAX_PATCHES = 200
 #: Largest plate thickness as a fraction of the smaller (root or tip) chord.
 MAX_THICKNESS_TO_CHORD = 0.25
+#: Taper ratios tip_chord / root_chord of a fin (a tip ten times the root chord made a plate
+#: whose first mode was 0.25 Hz); rectangular (1) and mildly inverse-tapered plates included.
+MIN_TAPER, MAX_TAPER = 0.05, 1.5
 #: Plausible densities of solids (kg/m^3): aerogels excepted, nothing denser than osmium.
 RHO_RANGE = (10.0, 25000.0)
 
@@ -53,6 +56,13 @@ class Geometry:
     edge_bevel: float = spec(0.0, lo=0, hi=0.5, hi_open=True)
 
     def __post_init__(self) -> None:
+        if not MIN_TAPER <= self.tip_chord / self.root_chord <= MAX_TAPER:
+            raise ConfigError(
+                f"config: tail.geometry.tip_chord = {self.tip_chord!r} is invalid; allowed: "
+                f"{MIN_TAPER:g} to {MAX_TAPER:g} x the root chord = "
+                f"{MIN_TAPER * self.root_chord:.4g} .. {MAX_TAPER * self.root_chord:.4g} (m; a "
+                "fin's taper ratio: beyond it the plate is no fin the models are validated on)"
+            )
         smallest = min(self.root_chord, self.tip_chord)
         if self.thickness > MAX_THICKNESS_TO_CHORD * smallest:
             raise ConfigError(
@@ -238,8 +248,11 @@ class Damping:
     frequencies_hz: tuple[float, float] = spec(lo=0, lo_open=True, unit="Hz")
 
     def __post_init__(self) -> None:
-        if self.frequencies_hz[0] == self.frequencies_hz[1]:
-            raise ValueError("damping.frequencies_hz must be two different frequencies")
+        if not self.frequencies_hz[0] < self.frequencies_hz[1]:
+            raise ValueError(
+                f"damping.frequencies_hz = {list(self.frequencies_hz)} must be two increasing "
+                "frequencies (the ratios[0] at the lower one)"
+            )
 
 
 @dataclass(frozen=True)
@@ -615,7 +628,29 @@ def _overlapping_pairs(patches: Iterable[Patch]) -> list[tuple[int, int]]:
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``40e9`` as a float (YAML 1.1 demands a dot and a sign)."""
+    """SafeLoader that also reads ``40e9`` as a float (YAML 1.1 demands a dot and a sign) and
+    refuses a key given twice in one mapping (PyYAML keeps the last, silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        if isinstance(node, yaml.MappingNode):
+            self.flatten_mapping(node)
+            seen: dict[Any, yaml.Node] = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: PyYAML's own error follows
+                    continue
+                if first is not None:
+                    raise yaml.constructor.ConstructorError(
+                        f"while reading the mapping from line {node.start_mark.line + 1}",
+                        node.start_mark,
+                        f"the key {shown(key, 40)} is given twice (first on line "
+                        f"{first.start_mark.line + 1}); allowed: each key once",
+                        key_node.start_mark,
+                    )
+                seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(

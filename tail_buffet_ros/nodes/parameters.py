@@ -355,5 +355,42 @@ def nodes_yaml() -> str:
     return "\n".join(lines)
 
 
+#: What each node is, for its ``--help``.
+NODE_SUMMARIES = {
+    "plant_node": "the sampled aeroelastic and buffet plant: publishes the sensor velocities",
+    "controller_node": "the tuned output controller: answers each sample with piezo voltages",
+    "recorder_node": "records every suite topic to MCAP (or a rosbag2 folder)",
+    "foxglove_node": "the suite's topics, live, over the Foxglove WebSocket protocol",
+}
+
+
+def wants_help(argv: list[str]) -> bool:
+    """Whether the node's own arguments (before ``--ros-args``) ask for ``-h``/``--help``."""
+    own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    return any(a in ("-h", "--help") for a in own)
+
+
+def node_help(node: str) -> str:
+    """The ``--help`` text of ``node``: usage, what it is, every parameter with its default and
+    range (the same as ``config/nodes.yaml``)."""
+    lines = [
+        f"usage: {node} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] "
+        "[-r FROM:=TO ...]]",
+        "",
+        f"{node}: {NODE_SUMMARIES[node]}.",
+        "",
+        "parameters (set with -p NAME:=VALUE; default, then what it is and its range):",
+    ]
+    for name, default, text in describe(NODES[node]):
+        lines.append(f"  {name} = {_yaml_value(default)}")
+        lines.append(f"      {text}")
+    lines += [
+        "",
+        "Every node's parameters, at their defaults: config/nodes.yaml "
+        f"({node} --ros-args --params-file config/nodes.yaml).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 if __name__ == "__main__":
     print(nodes_yaml(), end="")

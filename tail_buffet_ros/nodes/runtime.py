@@ -41,7 +41,7 @@ from ..exceptions import ConfigError, DataFileError  # noqa: E402
 from ..quality import collected  # noqa: E402
 from . import message_auth  # noqa: E402
 from .msg_convert import MessageRejected, sensors_wire, voltages_wire  # noqa: E402
-from .parameters import NO_KEY, ParameterError  # noqa: E402
+from .parameters import NO_KEY, ParameterError, node_help, wants_help  # noqa: E402
 
 #: Sensor samples, commands and the monitor: reliable (lockstep must not lose one), deep enough
 #: for bursts of a few hundred ms at 1 kHz.
@@ -123,6 +123,9 @@ def run(name: str, factory: Callable[[], Node], args: Sequence[str] | None = Non
     # KeyboardInterrupt inside whatever callback runs (measured: inside the recorder's chunk
     # compression) and its context shutdown left EventsExecutor.spin() spinning a core.
     argv = list(sys.argv if args is None else args)
+    if wants_help(argv):  # a user's first habit: usage and parameters, no node started
+        sys.stdout.write(node_help(name))
+        return 0
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as err:  # malformed --ros-args

@@ -100,6 +100,10 @@ C_E_EIGENVALUES = (1e8, 1e13)  # Pa; s^E gets the reciprocal range
 PERMITTIVITY_EIGENVALUES = (1e-12, 1e-6)  # F/m, eps^S and eps^sigma
 MAX_ABS_E = 100.0  # C/m^2 (PZT: ~25, PMN-PT: ~30)
 MAX_ABS_D = 1e-8  # m/V (PMN-PT: ~3e-9)
+#: The largest coupling entry of a piezoelectric at least (PVDF: e ~0.05 C/m^2, d ~2e-11 m/V):
+#: below it the patches drive nothing, and every design asks for unbounded voltages.
+MIN_MAX_ABS_E = 1e-2  # C/m^2
+MIN_MAX_ABS_D = 1e-12  # m/V
 #: Relative asymmetry |A - A^T| / max|A| accepted for a symmetric matrix (rounded data).
 SYMMETRY_TOL = 1e-6
 
@@ -143,12 +147,12 @@ def check_piezo_constants(piezo: Piezo) -> None:
     if piezo.stress_form is not None:
         form, key = piezo.stress_form, "tail.piezo.stress_form"
         stiff = ("c_E", np.array(form.c_E, dtype=float), c_lo, c_hi, "Pa")
-        coupling = ("e", np.array(form.e, dtype=float), MAX_ABS_E, "C/m^2")
+        coupling = ("e", np.array(form.e, dtype=float), MAX_ABS_E, "C/m^2", MIN_MAX_ABS_E)
         perm = ("eps_S", np.array(form.eps_S, dtype=float))
     else:
         form, key = piezo.strain_form, "tail.piezo.strain_form"
         stiff = ("s_E", np.array(form.s_E, dtype=float), 1 / c_hi, 1 / c_lo, "1/Pa")
-        coupling = ("d", np.array(form.d, dtype=float), MAX_ABS_D, "m/V")
+        coupling = ("d", np.array(form.d, dtype=float), MAX_ABS_D, "m/V", MIN_MAX_ABS_D)
         perm = ("eps_T", np.array(form.eps_T, dtype=float))
     name, a, lo, hi, unit = stiff
     problem = _spd_problem(a, lo, hi, unit)
@@ -157,8 +161,14 @@ def check_piezo_constants(piezo: Piezo) -> None:
             f"config: {key}.{name} is invalid; allowed: a symmetric positive-definite 6x6 "
             f"matrix, eigenvalues {lo:g} .. {hi:g} {unit} ({problem})"
         )
-    name, m, bound, unit = coupling
+    name, m, bound, unit, least = coupling
     worst = float(np.max(np.abs(m)))
+    if worst < least:
+        raise ConfigError(
+            f"config: {key}.{name} is invalid; allowed: a largest entry of magnitude >= "
+            f"{least:g} {unit} (its largest is {worst:.4g}: a piezoelectric that couples "
+            "nothing)"
+        )
     if worst > bound:
         i, j = np.unravel_index(np.argmax(np.abs(m)), m.shape)
         raise ConfigError(

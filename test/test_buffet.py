@@ -265,3 +265,29 @@ def test_no_filter_pole_is_slower_than_the_band(config):
     s = m.spectrum
     S_ss = _state_space_spectrum(m.filters, s.omega)
     assert np.sqrt(np.sum(np.abs(S_ss - s.S) ** 2) / np.sum(np.abs(s.S) ** 2)) < 0.05
+
+
+def test_garbage_load_levels_are_refused_and_an_unfittable_spectrum_is_said(
+    config, model, tmp_path
+):
+    """A measured file scaled by 1e200 (its fit overflowed: 'PSD error nan %' and a raw numpy
+    warning, exit 0 even with --strict) or 1e-300 is refused with the point and the allowed
+    range; one whose energy lies at a single frequency (fitted to 100 %) is fitted with a
+    ResultWarning naming the error and the tolerance (so --strict fails it)."""
+    from tail_buffet_ros.buffet.model import PSD_ERROR_TOLERANCE
+    from tail_buffet_ros.quality import ResultWarning
+
+    s = model.spectrum
+    for factor, level in ((1e200, r"2\.\d+e\+100"), (1e-300, r"\d\.\d+e-1\d\d")):
+        path = tmp_path / f"scaled_{factor:g}.npz"
+        np.savez(path, omega=s.omega, S_FF=factor * s.S, points=s.points)
+        with pytest.raises(DataFileError, match=rf"rms force at point \d+ = {level} N is invalid"):
+            read_cross_spectrum(path)
+    spike = np.zeros_like(s.S)
+    k = len(s.omega) // 3
+    spike[k] = 50 * s.S[k]
+    path = tmp_path / "spike.npz"
+    np.savez(path, omega=s.omega, S_FF=spike, points=s.points)
+    with cache.disabled(), pytest.warns(ResultWarning, match=r"fit the target cross-PSD to"):
+        fitted = build_buffet_model(_with_buffet(config, source="file", file=str(path)))
+    assert fitted.psd_rel_error > PSD_ERROR_TOLERANCE

@@ -255,8 +255,9 @@ def test_implausible_tails_are_refused_with_the_field_and_the_range(default_raw,
     assert "must be two increasing frequencies" in _error(raw_with(default_raw, damping=d))
     piezo = copy.deepcopy(default_raw["piezo"])
     piezo["stress_form"]["e"] = [[v * 1e-300 for v in row] for row in piezo["stress_form"]["e"]]
-    assert "tail.piezo.stress_form.e is invalid; allowed: a largest entry of magnitude >= 0.01" in (
-        _error(raw_with(default_raw, piezo=piezo))
+    assert (
+        "tail.piezo.stress_form.e is invalid; allowed: a largest entry of magnitude >= 0.01"
+        in (_error(raw_with(default_raw, piezo=piezo)))
     )
     missing = {k: v for k, v in default_raw.items() if k != "geometry"}
     assert "missing key tail.geometry; allowed: a mapping with keys root_chord, tip_chord" in (

@@ -17,6 +17,7 @@ import numpy as np
 from ..exceptions import DataFileError
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
+from ..quality import warn
 from .psd_file import read_cross_spectrum
 from .filters import BuffetFilter, fit_filters, psd_error
 from .pod import PODModes, cached_pod
@@ -26,6 +27,9 @@ log = logging.getLogger(__name__)
 
 # 2: the analytic Jacobian (another local optimum); 3: no pole below the band
 FILTER_SCHEMA = "buffet-filter-3"
+#: The largest relative PSD error of the fitted filters that still stands for the target (the
+#: default tail's: 3.3 %; a spectrum with its energy at one frequency fitted to 100 %).
+PSD_ERROR_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,24 @@ def build_buffet_model(config: TailConfig) -> BuffetModel:
         BuffetFilter.to_arrays,
         lambda a: _of_modes(BuffetFilter.from_arrays(a), modes.n_modes),
     )
-    error = psd_error(spectrum.S, filters.cross_spectrum(spectrum.omega))
+    with np.errstate(all="raise"):
+        try:
+            error = psd_error(spectrum.S, filters.cross_spectrum(spectrum.omega))
+        except FloatingPointError:
+            error = float("nan")
+    if not np.isfinite(error):
+        raise DataFileError(
+            "buffet: the fitted filters' PSD error is not finite (the spectrum's level or shape "
+            "is beyond what the rational fit can represent); check buffet.file or the "
+            "synthetic spectrum's settings"
+        )
+    if error > PSD_ERROR_TOLERANCE:
+        warn(
+            f"buffet: the filters fit the target cross-PSD to {100 * error:.1f} % (tolerance "
+            f"{100 * PSD_ERROR_TOLERANCE:.0f} %): the buffet load is not represented; raise "
+            "buffet.filter_order or check the spectrum (energy at few frequencies cannot be "
+            "fitted by stable rational filters)"
+        )
     log.info(
         "buffet: %d key points, %d POD modes (%.1f %% energy), order-%d filters, PSD error "
         "%.2f %%",

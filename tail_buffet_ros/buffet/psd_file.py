@@ -41,6 +41,10 @@ from ..io.bounded_load import read_bounded, shown
 #: Relative tolerances of the Hermitian and non-negative-definite checks.
 HERMITIAN_TOL = 1e-8
 DEFINITE_TOL = 1e-8
+#: The rms buffet force a key point may carry (N): the default fin's is 1.8 N (cp_rms 0.1 at
+#: 1.5 kPa on 0.012 m^2); a fin's loads span a few decades either way, not the 1e100 N of a
+#: spectrum scaled by 1e200 (whose fit overflowed) or the 1e-150 N of one scaled by 1e-300.
+RMS_FORCE_RANGE = (1e-6, 1e6)
 #: Largest measured file (bytes: ``.npz``, ``.csv``, whose rows cost ~250 bytes each to parse)
 #: and largest array inside a ``.npz`` once loaded (bytes).
 MAX_FILE_BYTES = 256 << 20
@@ -297,6 +301,17 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
             f"buffet file {path}: S_FF is not non-negative definite at omega = "
             f"{omega[k]:g} rad/s (lowest eigenvalue {lam[k, 0]:.3e}, highest "
             f"{lam[k, -1]:.3e}); allowed: lowest >= -{DEFINITE_TOL:g} x highest"
+        )
+    # The variance of a two-sided PSD in rad/s over the given band: (1/pi) int_0^inf S_ii.
+    diag = np.real(np.diagonal(S, axis1=1, axis2=2))
+    rms = np.sqrt(np.maximum(np.trapezoid(diag, omega, axis=0), 0.0) / np.pi)
+    lo, hi = RMS_FORCE_RANGE
+    bad = np.flatnonzero((rms < lo) | (rms > hi))
+    if bad.size:
+        k = int(bad[np.argmax(np.abs(np.log10(np.maximum(rms[bad], 1e-300))))])
+        raise DataFileError(
+            f"buffet file {path}: S_FF's rms force at point {k} = {rms[k]:.3g} N is invalid; "
+            f"allowed: {lo:g} .. {hi:g} N (a fin's buffet load at a key point)"
         )
     pts = np.hstack([points, np.zeros((N, 1))]) if points.shape[1] == 2 else points
     return CrossSpectrum(

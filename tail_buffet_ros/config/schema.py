@@ -180,7 +180,9 @@ def build(cls: type, raw: Any, path: str) -> Any:
         key = f"{path}.{name}"
         if name not in raw:
             if fld.default is dataclasses.MISSING:
-                raise ConfigError(f"config: missing key {key}; allowed: {_required(hints[name], fld)}")
+                raise ConfigError(
+                    f"config: missing key {key}; allowed: {_required(hints[name], fld)}"
+                )
             continue
         kwargs[name] = _convert(key, raw[name], hints[name], fld.metadata)
     try:

@@ -162,7 +162,7 @@ def test_the_robust_weights_buy_margin_and_stability_over_the_stiffness_range(
 
 def test_hold_to_takes_the_heaviest_weight_the_requirements_accept(problem):
     """With an acceptance that takes rho >= rho*, the held design's rho is at rho* within the
-    bisection's resolution (2^(1/2^7) - 1 = 0.5 %), above it, and its reduction below the
+    bisection's resolution (2^(1/2^5) - 1 = 2.2 %), above it, and its reduction below the
     voltage-bounded design's."""
     from tail_buffet_ros.control_design.tuning import HOLD_STEPS, Tuned, hold_to
 

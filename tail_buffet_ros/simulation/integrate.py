@@ -461,19 +461,29 @@ class SampledEvaluation:
         return loop_statistics(loop)
 
 
+def frequency_response(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, z: np.ndarray, D: np.ndarray | None = None
+) -> np.ndarray:
+    """C (z I - A)^-1 B + D at each z (n_z, p, m) of a discrete state space (no states: D).
+
+    One complex Schur form A = Q T Q^H for the grid, then a triangular solve per frequency:
+    n^2 work each instead of an LU's n^3 (which was 40 % of a cached simulate), and unitary,
+    so no conditioning is lost (a modal form is not, for the loops' repeated eigenvalues)."""
+    from scipy.linalg import schur, solve_triangular
+
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else D
+    if A.shape[0] == 0:
+        return np.broadcast_to(D.astype(complex), (len(z), *D.shape)).copy()
+    T, Q = schur(A, output="complex")
+    CQ, QB, eye = C @ Q, Q.conj().T @ B, np.eye(A.shape[0])
+    return np.array([CQ @ solve_triangular(zk * eye - T, QB) + D for zk in z])
+
+
 def displacement_psd(loop: DiscreteLoop, freq_hz: np.ndarray, dt: float) -> np.ndarray:
     """Two-sided PSD of z_A (m^2 s/rad) of the sampled loop, dt |C_A (z I - Phi)^-1 L|^2.
 
     Scaled so that (1 / 2 pi) int S d omega over the Nyquist band is the sampled variance.
     """
-    from scipy.linalg import schur, solve_triangular
-
     z = np.exp(2j * np.pi * np.asarray(freq_hz, dtype=float) * dt)
-    # One complex Schur form Phi = Q T Q^H for the grid, then a triangular solve per frequency:
-    # n^2 work each instead of an LU's n^3 (which was 40 % of a cached simulate), and unitary,
-    # so no conditioning is lost (a modal form is not, for the loops' repeated eigenvalues).
-    T, Q = schur(loop.Phi, output="complex")
-    CQ, QL = loop.C_A @ Q, Q.conj().T @ loop.L
-    eye = np.eye(T.shape[0])
-    h = np.array([CQ @ solve_triangular(zk * eye - T, QL) for zk in z])
+    h = frequency_response(loop.Phi, loop.L, loop.C_A, z)
     return dt * np.sum(np.abs(h) ** 2, axis=(1, 2))

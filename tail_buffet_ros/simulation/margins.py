@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .integrate import DiscreteController, DiscretePlant, discrete_loop
+from .integrate import DiscreteController, DiscretePlant, discrete_loop, frequency_response
 
 #: Gain margins are searched to this factor (40 dB) above 1 and its inverse below; beyond, inf.
 GAIN_MARGIN_MAX = 100.0
@@ -67,23 +67,25 @@ def gain_margins(
 
     A scan brackets each crossing and Brent's method finds it: 9 spectral radii for the
     default dlqg's upper margin, where a 30-step bisection took 34."""
-
-    def excess(log_g: float) -> float:
-        p = replace(dplant, Gamma=np.exp(log_g) * dplant.Gamma)
-        return spectral_radius(p, dctrl, delay_samples) - 1.0
-
+    excess = _radius_excess(dplant, dctrl, delay_samples)
     if excess(0.0) >= 0:
         return float("nan"), float("nan")
     return _crossing(excess, -1.0), _crossing(excess, 1.0)
 
 
-def gain_margin(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> float:
-    """The upper common-mode gain margin alone (:func:`gain_margins`, one search)."""
+def _radius_excess(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int):
+    """log g -> spectral radius - 1 of the loop with the plant's input matrix times g."""
 
     def excess(log_g: float) -> float:
         p = replace(dplant, Gamma=np.exp(log_g) * dplant.Gamma)
         return spectral_radius(p, dctrl, delay_samples) - 1.0
 
+    return excess
+
+
+def gain_margin(dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int) -> float:
+    """The upper common-mode gain margin alone (:func:`gain_margins`, one search)."""
+    excess = _radius_excess(dplant, dctrl, delay_samples)
     if excess(0.0) >= 0:
         return float("nan")
     return _crossing(excess, 1.0)
@@ -184,23 +186,12 @@ def frequency_grid(dt: float, n: int = 600, f_min: float = 0.02) -> np.ndarray:
 
 
 def _responses(dplant: DiscretePlant, dctrl: DiscreteController, delay: int, f: np.ndarray):
-    """(G z^-d, K) at the frequencies ``f`` (Hz): (n_f, p, m) and (n_f, m, p), from one complex
-    Schur form of each (a triangular solve a frequency)."""
-    from scipy.linalg import schur, solve_triangular
-
+    """(G z^-d, K) at the frequencies ``f`` (Hz): (n_f, p, m) and (n_f, m, p)
+    (:func:`integrate.frequency_response`)."""
     z = np.exp(2j * np.pi * np.asarray(f, float) * dplant.dt)
-
-    def frf(A, B, C, D):
-        if A.shape[0] == 0:
-            return np.broadcast_to(D.astype(complex), (len(z), *D.shape)).copy()
-        T, Q = schur(A, output="complex")
-        CQ, QB, eye = C @ Q, Q.conj().T @ B, np.eye(A.shape[0])
-        return np.array([CQ @ solve_triangular(zk * eye - T, QB) + D for zk in z])
-
-    p, m = dplant.C_meas.shape[0], dplant.Gamma.shape[1]
-    G = frf(dplant.Phi, dplant.Gamma, dplant.C_meas, np.zeros((p, m)))
+    G = frequency_response(dplant.Phi, dplant.Gamma, dplant.C_meas, z)
     G = G * (z**-delay)[:, None, None]
-    K = frf(dctrl.Ad, dctrl.Bd, dctrl.Cd, dctrl.Dd)
+    K = frequency_response(dctrl.Ad, dctrl.Bd, dctrl.Cd, z, dctrl.Dd)
     return G, K
 
 
@@ -242,12 +233,6 @@ def _sides(G: np.ndarray, K: np.ndarray):
     return Si, So
 
 
-def _least(f: np.ndarray, values: np.ndarray) -> tuple[float, float]:
-    """(largest value, its frequency) of a curve over the grid."""
-    i = int(np.argmax(values))
-    return float(values[i]), float(f[i])
-
-
 def loop_margins(
     dplant: DiscretePlant,
     dctrl: DiscreteController,
@@ -267,13 +252,14 @@ def loop_margins(
     Si, So = _sides(G, K)
 
     def worst(curve_of, grid_values):
-        peak, fk = _least(f, grid_values)
+        """(largest value, its frequency): the grid's, or finer between its neighbours."""
         i = int(np.argmax(grid_values))
-        lo, hi = f[max(i - 1, 0)], f[min(i + 1, len(f) - 1)]
-        fine = np.geomspace(lo, hi, refine)
+        fine = np.geomspace(f[max(i - 1, 0)], f[min(i + 1, len(f) - 1)], refine)
         values = curve_of(fine)
-        p2, f2 = _least(fine, values)
-        return (p2, f2) if p2 > peak else (peak, fk)
+        j = int(np.argmax(values))
+        if values[j] > grid_values[i]:
+            return float(values[j]), float(fine[j])
+        return float(grid_values[i]), float(f[i])
 
     def sensitivity(fs, side):
         g, k = _responses(dplant, dctrl, delay_samples, fs)
@@ -310,8 +296,8 @@ def loop_margins(
 
 @dataclass(frozen=True)
 class SensitivityCurves:
-    """Largest and smallest singular values of the input sensitivity S_i and complementary
-    sensitivity T_i = I - S_i over frequency, and the simultaneous input disk size alpha(f)."""
+    """Largest singular values of the input sensitivity S_i and complementary sensitivity
+    T_i = I - S_i over frequency, and the simultaneous input disk size alpha(f)."""
 
     freq_hz: np.ndarray
     S_max: np.ndarray
@@ -323,11 +309,11 @@ def sensitivity_curves(
     dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int, freq_hz: np.ndarray
 ) -> SensitivityCurves:
     """What the margin plot shows (:func:`analysis.plots.plot_margins`)."""
-    G, K = _responses(dplant, dctrl, delay_samples, freq_hz)
-    m = K.shape[1]
-    S = np.linalg.inv(np.eye(m) - K @ G)
+    balanced, _ = _sides(*_responses(dplant, dctrl, delay_samples, freq_hz))
+    m = balanced.shape[1]
+    S = balanced + 0.5 * np.eye(m)
     T = np.eye(m) - S
-    alpha = np.array([1.0 / _mu_diagonal(s - 0.5 * np.eye(m)) for s in S])
+    alpha = np.array([1.0 / _mu_diagonal(s) for s in balanced])
     return SensitivityCurves(
         freq_hz=np.asarray(freq_hz, float),
         S_max=np.linalg.svd(S, compute_uv=False)[:, 0],

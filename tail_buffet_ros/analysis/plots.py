@@ -268,9 +268,7 @@ def plot_tradeoff(
     return _save(fig, path)
 
 
-def plot_margins(
-    path: Path, curves, alpha_required: float, mode_hz: np.ndarray, name: str
-) -> Path:
+def plot_margins(path: Path, curves, required_db: float, mode_hz: np.ndarray, name: str) -> Path:
     """The sampled loop's input sensitivity sigma_max(S_i) and complementary sensitivity
     sigma_max(T_i) over frequency, and the simultaneous disk size alpha(f) with its least value
     (the disk margin) and the requirement marked (``simulation.margins.SensitivityCurves``)."""
@@ -284,13 +282,21 @@ def plot_margins(
     ax.set_title(f"{name}: sampled loop broken at the actuators", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
+    from ..simulation.margins import DiskMargin, margin_alpha
+
     i = int(np.argmin(curves.alpha))
-    a = curves.alpha[i]
-    gm = 20 * np.log10((1 + a / 2) / (1 - a / 2)) if a < 2 else np.inf
+    least = DiskMargin(float(curves.alpha[i]), float(f[i]))
     bx.semilogx(f, curves.alpha, color="C2", label="alpha(f) = 1 / mu(S_i - I/2)")
-    bx.plot(f[i], a, "o", color="C3", label=f"disk margin {a:.3f}: +-{gm:.1f} dB at {f[i]:.3g} Hz")
-    req_db = 20 * np.log10((1 + alpha_required / 2) / (1 - alpha_required / 2))
-    bx.axhline(alpha_required, color="k", ls="--", lw=0.8, label=f"required {req_db:.0f} dB")
+    bx.plot(
+        f[i],
+        least.alpha,
+        "o",
+        color="C3",
+        label=f"disk margin {least.alpha:.3f}: +-{least.gain_db:.1f} dB at {f[i]:.3g} Hz",
+    )
+    bx.axhline(
+        margin_alpha(required_db), color="k", ls="--", lw=0.8, label=f"required {required_db:g} dB"
+    )
     for fm in mode_hz:
         for axis in (ax, bx):
             axis.axvline(fm, color="0.7", lw=0.6, ls=":")

@@ -225,7 +225,7 @@ def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tune
 
     from ..analysis.plots import plot_margins
     from ..control_design.tail_design import design_margins
-    from ..simulation.margins import frequency_grid, margin_alpha
+    from ..simulation.margins import frequency_grid
 
     margins = design_margins(cfg)
     f = frequency_grid(margins.dt, n=800)
@@ -233,7 +233,7 @@ def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tune
     return plot_margins(
         out / "margins.png",
         curves,
-        margin_alpha(cfg.control.requirements.disk_margin_db),
+        cfg.control.requirements.disk_margin_db,
         np.asarray(problem.plant.freq_hz),
         tuned.controller.name,
     )

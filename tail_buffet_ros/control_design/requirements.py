@@ -14,8 +14,9 @@ Checked on the loop that runs (``simulation.rate_hz``, ``delay_samples``; ``simu
   common-mode actuator effectiveness, airspeed: :func:`uncertainty.corners`), on the plant of
   the retained modes and on the spillover plant with ``spillover_factor`` times as many.
 
-:class:`RequirementCheck` is the tuner's acceptance test (cheapest checks first, stopping at the
-first miss) and the summary every design report carries (:meth:`RequirementCheck.report`).
+:class:`RequirementCheck` is the tuner's acceptance test (the margins, then the corners, stopping
+at the first radius over the limit) and the summary every design report carries
+(:meth:`RequirementCheck.report`).
 """
 
 from __future__ import annotations
@@ -26,10 +27,13 @@ from typing import Callable
 import numpy as np
 
 from ..config.tail import TailConfig
-from ..simulation.margins import SampledMargins, gain_db, margin_alpha, phase_alpha
+from ..simulation.margins import SampledMargins, gain_db
 from .plant import Plant
 from .synthesis import Controller
 from .uncertainty import ModelError, corners, perturbed_plant
+
+
+_UNBUILT = object()  # the spillover problem not asked for yet
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,7 @@ class RequirementCheck:
         self.config, self.problem = config, problem
         self.req = config.control.requirements
         self.margins = SampledMargins(1.0 / s.rate_hz, s.delay_samples)
-        self._spillover = spillover
+        self._spillover, self._big = spillover, _UNBUILT
         self._plants: dict[int, list[tuple[ModelError, Plant]]] = {}
         self._verdicts: dict[int, tuple[Controller, bool]] = {}
 
@@ -80,11 +84,9 @@ class RequirementCheck:
 
     def spillover_problem(self):
         """The spillover problem (built on first use), or None where it is not evaluated."""
-        if self._spillover is None:
-            return None
-        big = self._spillover()
-        self._spillover = (lambda: big) if big is not None else None
-        return big
+        if self._big is _UNBUILT:
+            self._big = None if self._spillover is None else self._spillover()
+        return self._big
 
     def robust_stability(self, ctrl: Controller, problem=None, stop: float = np.inf):
         """:class:`RobustStability` of ``ctrl`` over the corners of ``problem`` (default: the
@@ -100,30 +102,16 @@ class RequirementCheck:
                 break
         return RobustStability(worst, where, problem.plant.n_modes, len(plants))
 
-    def _gain_ok(self, plant: Plant, ctrl: Controller) -> bool:
-        lo, hi = self.margins.gain_margins(plant, ctrl)
-        need = 10 ** (self.req.gain_margin_db / 20)
-        return bool(hi >= need and lo <= 1 / need)
-
-    def _disk_ok(self, plant: Plant, ctrl: Controller) -> bool:
-        dm = self.margins.disk_margins(plant, ctrl)
-        r = self.req
-        return bool(
-            dm.input_simultaneous.alpha >= margin_alpha(r.disk_margin_db)
-            and dm.input_loop_at_a_time.alpha
-            >= max(margin_alpha(r.loop_gain_margin_db), phase_alpha(r.loop_phase_margin_deg))
-        )
-
     def _meets(self, problem, ctrl: Controller) -> bool:
+        """The margins (:meth:`_margin_failures`, the one place their thresholds are) and
+        then the corners, stopping at the first radius over the limit."""
         limit = self.req.max_spectral_radius
-        return bool(
-            self._gain_ok(problem.plant, ctrl)
-            and self.robust_stability(ctrl, problem, stop=limit).radius <= limit
-            and self._disk_ok(problem.plant, ctrl)
+        return not self._margin_failures(problem.plant, ctrl, "", output=False)[2] and (
+            self.robust_stability(ctrl, problem, stop=limit).radius <= limit
         )
 
     def __call__(self, ctrl: Controller) -> bool:
-        """Whether ``ctrl`` meets every requirement (cheapest checks first): the margins and the
+        """Whether ``ctrl`` meets every requirement (cheaper checks first): the margins and the
         corners on the design's plant, then on the spillover plant (the margins of a flight
         system hold on its fullest model: there the modes the design leaves out are)."""
         hit = self._verdicts.get(id(ctrl))
@@ -138,13 +126,14 @@ class RequirementCheck:
         self._verdicts[id(ctrl)] = (ctrl, bool(ok))
         return bool(ok)
 
-    def _margin_failures(self, plant: Plant, ctrl: Controller, where: str):
-        """(gain margins, disk margins or None, what misses) on ``plant``."""
+    def _margin_failures(self, plant: Plant, ctrl: Controller, where: str, output: bool = True):
+        """(gain margins, disk margins or None, what misses) on ``plant`` (``output``: the
+        sensor side's disk margins too, which are reported, not required)."""
         r = self.req
         lo, hi = self.margins.gain_margins(plant, ctrl)
         if np.isnan(hi):
             return (lo, hi), None, [f"the sampled loop {where} is unstable"]
-        dm = self.margins.disk_margins(plant, ctrl)
+        dm = self.margins.disk_margins(plant, ctrl, output)
         failed = []
         if gain_db(hi) < r.gain_margin_db:
             failed.append(

@@ -101,9 +101,9 @@ def compare(config, problem, check) -> list[dict[str, Any]]:
                 if not t.feasible:
                     continue
                 ctrl, st, red = t.controller, t.stats, t.reduction
-            dm = margins.disk_margins(plant, ctrl).input_simultaneous.gain_db
+            dm = margins.disk_margins(plant, ctrl, output=False).input_simultaneous.gain_db
             dm_big = (
-                margins.disk_margins(big.plant, ctrl).input_simultaneous.gain_db
+                margins.disk_margins(big.plant, ctrl, output=False).input_simultaneous.gain_db
                 if big is not None
                 else dm
             )

@@ -119,19 +119,21 @@ def robust_weights(config: TailConfig, problem: ControlProblem) -> RobustWeights
     )
 
 
+def uncertain_spillover(config: TailConfig, problem: ControlProblem) -> ControlProblem | None:
+    """The uncertainty set's spillover problem (``uncertainty.spillover_factor`` times the
+    modes, on ``problem``'s structure), or None where there is none (a factor of 1, or not
+    enough modes computed)."""
+    factor = config.uncertainty.spillover_factor
+    n_big, skipped = spillover_modes(config, False, factor)
+    if factor < 2 or skipped:
+        return None
+    return control_problem(config, n_modes=n_big, structure=problem.aero.structure)
+
+
 def requirement_check(config: TailConfig, problem: ControlProblem) -> RequirementCheck:
     """The requirements of ``config`` for designs on ``problem`` (with its spillover plant, built
     when first needed)."""
-    n_big, skipped = spillover_modes(config, False, config.uncertainty.spillover_factor)
-    factor = config.uncertainty.spillover_factor
-    spill = None
-    if factor > 1 and not skipped:
-        structure = problem.aero.structure
-
-        def spill():
-            return control_problem(config, n_modes=n_big, structure=structure)
-
-    return RequirementCheck(config, problem, spill)
+    return RequirementCheck(config, problem, lambda: uncertain_spillover(config, problem))
 
 
 def design_key(config: TailConfig, problem: ControlProblem, name: str) -> str:

@@ -92,10 +92,10 @@ def alternating(factor: float, n: int) -> tuple[float, ...]:
     return tuple(factor if i % 2 == 0 else 1.0 / factor for i in range(n))
 
 
-#: The set's parameters whose corners the tuner checks (the per-patch and per-sensor gains
-#: have 2^9 and 2^4 corners: the disk margins cover them, the clearance samples them).
-CORNER_AXES = ("stiffness_scale", "damping_scale", "actuator_scale", "airspeed_scale")
-_ERROR_FIELD = {
+#: The set's parameters whose corners the tuner checks, each with its ModelError field (the
+#: per-patch and per-sensor gains have 2^9 and 2^4 corners: the disk margins cover them, the
+#: clearance samples them).
+CORNER_AXES = {
     "stiffness_scale": "stiffness",
     "damping_scale": "damping",
     "actuator_scale": "actuator",
@@ -107,7 +107,7 @@ def corners(u: Uncertainty) -> list[ModelError]:
     """Every corner of the set over :data:`CORNER_AXES` (16), ranges of zero width once."""
     levels = [sorted(set(getattr(u, axis))) for axis in CORNER_AXES]
     return [
-        ModelError(**{_ERROR_FIELD[axis]: v for axis, v in zip(CORNER_AXES, values)})
+        ModelError(**dict(zip(CORNER_AXES.values(), values)))
         for values in itertools.product(*levels)
     ]
 

@@ -347,13 +347,13 @@ class SampledMargins:
         """(lower, upper) common-mode gain margins (:func:`gain_margins`)."""
         return gain_margins(*self.sampled(plant, controller), self.delay_samples)
 
-    def disk_margins(self, plant, controller) -> LoopMargins:
-        """Input and output disk margins (:func:`loop_margins`; the input side only for a
-        full-state controller)."""
+    def disk_margins(self, plant, controller, output: bool = True) -> LoopMargins:
+        """Input and, with ``output``, output disk margins (:func:`loop_margins`; the input
+        side only for a full-state controller)."""
         return loop_margins(
             *self.sampled(plant, controller),
             self.delay_samples,
-            output=not controller.full_state,
+            output=output and not controller.full_state,
         )
 
     def spectral_radius(self, plant, controller) -> float:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -94,16 +94,11 @@ class _Models:
     _built: dict[str, "_Models"] = {}
 
     def __init__(self, config: TailConfig) -> None:
-        from ..control_design.tail_design import control_problem, spillover_modes
+        from ..control_design.tail_design import control_problem, uncertain_spillover
 
         self.config = config
         self.problem = control_problem(config)
-        n_big, skipped = spillover_modes(config, False, config.uncertainty.spillover_factor)
-        self.big = (
-            None
-            if skipped or config.uncertainty.spillover_factor < 2
-            else control_problem(config, n_modes=n_big, structure=self.problem.aero.structure)
-        )
+        self.big = uncertain_spillover(config, self.problem)
         self._buffet: dict[float, Any] = {1.0: self.problem.buffet}
 
     @classmethod
@@ -146,7 +141,7 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     if radius < 1:
         st = evaluate(plant, controller)
         rms_open = evaluate(plant, design(plant, "off", 1.0)).rms_A
-        dm = margins.disk_margins(plant, controller).input_simultaneous
+        dm = margins.disk_margins(plant, controller, output=False).input_simultaneous
         row.update(
             reduction_pct=100 * reduction(rms_open, st.rms_A),
             max_3sigma_voltage=st.max_3sigma_V,
@@ -161,11 +156,6 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     return row
 
 
-def _task(args: tuple) -> dict[str, Any]:
-    config, controller, error = args
-    return evaluate_point(config, controller, error)
-
-
 @dataclass(frozen=True)
 class Clearance:
     """The points and their figures."""
@@ -174,48 +164,54 @@ class Clearance:
     rows: list[dict[str, Any]]
 
 
-def _scattered_task(error, config=None, controller=None) -> dict[str, Any]:
+#: How a clearance's points are evaluated: (config, controller, errors) -> rows in order.
+Evaluator = Callable[[TailConfig, Any, list], Iterator[dict[str, Any]]]
+
+
+def _in_process(config: TailConfig, controller, errors: list) -> Iterator[dict[str, Any]]:
+    return (evaluate_point(config, controller, e) for e in errors)
+
+
+def _scattered_point(error, config=None, controller=None) -> dict[str, Any]:
     return evaluate_point(config, controller, error)
 
 
-def cluster_mapper(client) -> Callable:
-    """A ``mapper`` for :func:`run_clearance` on ``client``'s workers: the config and the
+def cluster_mapper(client) -> Evaluator:
+    """An evaluator for :func:`run_clearance` on ``client``'s workers: the config and the
     controller scattered to every worker once (a point ships only its factors), results in
     order, the rest cancelled on Ctrl-C or an error."""
     import uuid
 
     from .run import results_in_order
 
-    def mapper(fn, items):
-        items = list(items)
-        if not items:
-            return
-        config, controller = items[0][0], items[0][1]
+    def evaluate(config: TailConfig, controller, errors: list) -> Iterator[dict[str, Any]]:
+        if not errors:
+            return iter(())
         cfg_f, ctrl_f = client.scatter([config, controller], broadcast=True)
         run = uuid.uuid4().hex[:8]
         futures = client.map(
-            _scattered_task,
-            [e for _, _, e in items],
+            _scattered_point,
+            errors,
             config=cfg_f,
             controller=ctrl_f,
-            key=[f"clearance-{run}-{i}" for i in range(len(items))],
+            key=[f"clearance-{run}-{i}" for i in range(len(errors))],
         )
-        yield from results_in_order(client, futures)
+        return results_in_order(client, futures)
 
-    return mapper
+    return evaluate
 
 
 def run_clearance(
     config: TailConfig,
     controller,
     points: list,
-    mapper: Callable[[Callable, Iterable], Iterator] = map,
+    mapper: Evaluator = _in_process,
     progress: Callable[[int, int], None] | None = None,
 ) -> Clearance:
-    """Evaluate ``controller`` at ``points`` through ``mapper`` (a Dask cluster's, or the
-    built-in map), ``progress(done, total)`` after each."""
+    """Evaluate ``controller`` at ``points`` through ``mapper`` (a Dask cluster's,
+    :func:`cluster_mapper`, or in this process), ``progress(done, total)`` after each."""
     rows = []
-    for i, row in enumerate(mapper(_task, [(config, controller, e) for e in points])):
+    for i, row in enumerate(mapper(config, controller, list(points))):
         rows.append(row)
         if progress is not None:
             progress(i + 1, len(points))

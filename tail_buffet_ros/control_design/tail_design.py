@@ -123,9 +123,8 @@ def uncertain_spillover(config: TailConfig, problem: ControlProblem) -> ControlP
     """The uncertainty set's spillover problem (``uncertainty.spillover_factor`` times the
     modes, on ``problem``'s structure), or None where there is none (a factor of 1, or not
     enough modes computed)."""
-    factor = config.uncertainty.spillover_factor
-    n_big, skipped = spillover_modes(config, False, factor)
-    if factor < 2 or skipped:
+    n_big, skipped = spillover_modes(config, False)
+    if skipped:
         return None
     return control_problem(config, n_modes=n_big, structure=problem.aero.structure)
 
@@ -290,9 +289,15 @@ def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> d
     }
 
 
-def spillover_modes(config: TailConfig, full_state: bool, factor: int = 2) -> tuple[int, str]:
-    """The spillover plant's number of modes, and why it is not evaluated ("": it is)."""
+def spillover_modes(
+    config: TailConfig, full_state: bool, factor: int | None = None
+) -> tuple[int, str]:
+    """The spillover plant's number of modes (``factor`` times the retained, by default the
+    uncertainty set's ``spillover_factor``), and why it is not evaluated ("": it is)."""
+    factor = config.uncertainty.spillover_factor if factor is None else factor
     n_big = factor * config.modal.n_modes
+    if factor < 2:
+        return n_big, f"uncertainty.spillover_factor = {factor}: no spillover plant"
     if full_state:
         return n_big, "full-state controller"
     if n_big > config.modal.n_modes_computed:
@@ -306,7 +311,7 @@ def _aero_model_cached(config: TailConfig, n_modes: int) -> None:
 
 @contextlib.contextmanager
 def spillover_fit_ahead(
-    config: TailConfig, controller: str | None = None, factor: int = 2
+    config: TailConfig, controller: str | None = None, factor: int | None = None
 ) -> Iterator[None]:
     """While the block runs (the tuning), the spillover plant's aerodynamic fit (the largest
     part of :func:`spillover_check` when not cached) in a second process
@@ -323,13 +328,14 @@ def spillover_fit_ahead(
 def spillover_check(
     config: TailConfig,
     tuned: Tuned,
-    factor: int = 2,
+    factor: int | None = None,
     structure: Structure | None = None,
     io: Callable[[Plant], Plant] | None = None,
 ) -> dict[str, object]:
-    """The design on a plant with ``factor`` times as many structural modes (same aerodynamic and
-    buffet models, fitted for those modes): stability and performance there, on the sampled loop
-    (:func:`design_evaluation`), the continuous loop's eigenvalues beside; ``structure``: the
+    """The design on a plant with ``factor`` (default: ``uncertainty.spillover_factor``) times
+    as many structural modes (same aerodynamic and buffet models, fitted for those modes):
+    stability and performance there, on the sampled loop (:func:`design_evaluation`), the
+    continuous loop's eigenvalues beside; ``structure``: the
     FE model the design's plant was built on, if not the config's own (a study's scaled one);
     ``io``: what to apply to the plant's inputs and outputs (a study's actuator and sensor
     factors, ``uncertainty.scaled_io``).

@@ -46,6 +46,7 @@ x_c,k+1 = A x_c,k + B y_k + H (V_k - raw_k), raw_k = C x_c,k + D y_k.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 from dataclasses import dataclass
 
@@ -518,7 +519,7 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
     C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], N - n))])
     Ca = np.hstack([C, np.zeros((C.shape[0], n_shaping))])
     Rv = (sensor_noise / dt) * np.eye(C.shape[0])
-    Phi, Gamma, _ = plant_dynamics(plant, dt)
+    _, Gamma, _ = plant_dynamics(plant, dt)
     delay = bool(sampling.delay_samples)
 
     def derivative(dA: np.ndarray) -> np.ndarray:
@@ -530,8 +531,17 @@ def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) ->
             D[:n, :n] = dF[:, :n]
         return D
 
+    # Keyed by the direction's bytes, not its id: a freed array's id can be reused by another
+    # direction (stiffness and damping) of the same plant.
     terms = [
-        (_filter_gain(plant, ("rdlqg-dF", id(dA), dt, delay), lambda: derivative(dA)), sigma)
+        (
+            _filter_gain(
+                plant,
+                ("rdlqg-dF", hashlib.sha1(np.ascontiguousarray(dA)).hexdigest(), dt, delay),
+                lambda dA=dA: derivative(dA),
+            ),
+            sigma,
+        )
         for dA, sigma in weights_.directions
     ]
 

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from typing import Any
 
 from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
 from ..quality import warn
-
-log = logging.getLogger(__name__)
+from .control_cmd import with_controller
 
 #: Random draws of the set besides its 16 corners, and the workers, by default.
 DEFAULT_POINTS = 240
@@ -54,17 +52,12 @@ def _checked(args: argparse.Namespace) -> None:
 def run_clearance_command(args: argparse.Namespace) -> dict[str, Any]:
     """Tune (or load) the design, evaluate it at every point, summarise, plot."""
     _checked(args)
-    import dataclasses
     import time
 
     from ..control_design.tail_design import control_problem, tuned_controller
     from ..study import clearance
 
-    cfg = args.tail
-    if args.controller is not None:
-        cfg = dataclasses.replace(
-            cfg, control=dataclasses.replace(cfg.control, controller=args.controller)
-        )
+    cfg = with_controller(args.tail, args.controller)
     tuned = tuned_controller(cfg, control_problem(cfg))
     points = clearance.clearance_points(cfg, args.points, args.seed)
     t0 = time.perf_counter()

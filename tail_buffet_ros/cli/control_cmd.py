@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def _with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
+def with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
+    """``cfg`` with ``control.controller`` = ``name`` (None: as it is)."""
     if name is None:
         return cfg
     return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, controller=name))
@@ -158,7 +159,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
         tuned_controller,
     )
 
-    cfg = _with_controller(args.tail, args.controller)
+    cfg = with_controller(args.tail, args.controller)
     problem = control_problem(cfg)
     tuned = tuned_controller(cfg, problem)  # the spillover fit on the second core meanwhile
     summary = design_summary(cfg, problem, tuned)
@@ -172,8 +173,9 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             f"({1e3 * delay_s:g} ms: simulation.delay_samples and the hold): the loop that runs "
             "is likely unstable; check it with tail-buffet simulate"
         )
+    check = requirement_check(cfg, problem)  # its corner and spillover plants built once
     if not tuned.controller.full_state:
-        summary["requirements"] = report = requirement_check(cfg, problem).report(tuned.controller)
+        summary["requirements"] = report = check.report(tuned.controller)
         if not report["met"]:
             warn(
                 f"control: the {tuned.controller.name} design misses control.requirements: "
@@ -189,7 +191,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
             str(margin_plot(args.out, cfg, problem, tuned)),
         ]
         if args.compare_robust:
-            rows, plot = robust_methods_plot(args.out, cfg, problem, summary)
+            rows, plot = robust_methods_plot(args.out, cfg, problem, check, summary)
             summary["robust_methods"] = rows
             summary["artifacts"].append(str(plot))
     elif args.compare_robust:
@@ -197,14 +199,14 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
     return summary
 
 
-def robust_methods_plot(out: Path, cfg: TailConfig, problem: ControlProblem, summary):
-    """The robust design families (``control_design.robust_methods``) and their plot."""
+def robust_methods_plot(out: Path, cfg: TailConfig, problem: ControlProblem, check, summary):
+    """The robust design families (``control_design.robust_methods``) and their plot;
+    ``check``: the design's ``requirements.RequirementCheck``."""
     from ..analysis.plots import plot_robust_methods
     from ..control_design.robust_methods import compare
-    from ..control_design.tail_design import requirement_check
 
     c = cfg.control
-    rows = compare(cfg, problem, requirement_check(cfg, problem))
+    rows = compare(cfg, problem, check)
     req = summary.get("requirements") or {}
     shipped = None
     if req.get("disk_margins"):
@@ -259,7 +261,7 @@ def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
 
 def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
     """Open- and closed-loop simulation with the same noise; statistics and plots."""
-    cfg = _with_controller(args.tail, args.controller)
+    cfg = with_controller(args.tail, args.controller)
     s = cfg.simulation
     duration = args.duration if args.duration is not None else s.duration_s
     seed = args.seed if args.seed is not None else s.seed

@@ -72,8 +72,9 @@ class Tuned:
     shared_reduction: float | None = None  # with per-patch budgets: the shared weight's
     rms_open: float | None = None  # the open-loop rms at A of the loop that judged it
     #: What ended the control: ``voltage`` (the limit), ``stability`` (the 6 dB rule of
-    #: :func:`_margin_bounded`), ``requirements`` (:func:`hold_to`), ``unmet`` (no design on
-    #: the grid meets the requirements: the lightest shown), or ``none`` (nothing tuned).
+    #: :func:`_margin_bounded`), ``requirements`` (:func:`hold_to`) or ``unmet`` (no design on
+    #: the grid meets the requirements: the lightest shown); a design with nothing to tune
+    #: keeps the default.
     bound: str = "voltage"
 
     def to_arrays(self) -> dict[str, np.ndarray]:

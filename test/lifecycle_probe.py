@@ -7,7 +7,8 @@ another process on the suite's domain.
 ``sequence``: every transition through the standard lifecycle services, an ``activate`` before
 ``configure`` first, with what the command topic did in each state and the answers to refused
 parameter changes; prints them as JSON. ``switch``: sets the ``controller`` parameter when the
-plant's /clock passes each time T (s), until the last is set; prints the answers.
+plant's /clock passes each time T (s), each after the previous switch took effect, until the
+last is set; prints the answers.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from lifecycle_msgs.msg import Transition, TransitionEvent  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
@@ -47,6 +49,8 @@ class Manager:
             TransitionEvent, f"{base}/transition_event", self._on_event, 10
         )
         self.node.create_subscription(Clock, "/clock", self._on_clock, 10)
+        self.switched: dict[str, float] = {}  # controller -> plant time it was switched to
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         for client in (self.change, self.get, self.params):
             assert client.wait_for_service(timeout_sec=WAIT_S), client.srv_name
 
@@ -55,6 +59,14 @@ class Manager:
 
     def _on_event(self, msg: TransitionEvent) -> None:
         self.events.append([msg.start_state.label, msg.goal_state.label])
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.endswith("controller_node"):
+                values = {kv.key: kv.value for kv in status.values}
+                at = values.get("switched_at_s", "None")
+                if at != "None" and "controller" in values:
+                    self.switched.setdefault(values["controller"], float(at))
 
     def _on_clock(self, msg: Clock) -> None:
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -127,15 +139,30 @@ def sequence(m: Manager) -> dict:
     return out
 
 
+#: Plant time a switch request waits after the previous switch took effect.
+SETTLE_S = 0.5
+
+
 def switch(m: Manager, plan: list[str]) -> dict:
+    """Each request at its plant time, and not before the previous one took effect (its
+    diagnostics say so) plus :data:`SETTLE_S`: loading a design beside a lockstep loop took
+    3 to 2880 samples here, and a request during the load would overtake it."""
     answers = []
     deadline = time.monotonic() + 120.0
+    previous = None
     for item in plan:
         at, name = item.split(":")
-        while m.sim_time < float(at):
-            assert time.monotonic() < deadline, f"plant time {m.sim_time} never reached {at}"
+        target = float(at)
+        if previous is not None:
+            while previous not in m.switched:
+                assert time.monotonic() < deadline, f"{previous} never took effect"
+                m.executor.spin_once(timeout_sec=0.01)
+            target = max(target, m.switched[previous] + SETTLE_S)
+        while m.sim_time < target:
+            assert time.monotonic() < deadline, f"plant time {m.sim_time} never reached {target}"
             m.executor.spin_once(timeout_sec=0.01)
         answers.append({"at_s": m.sim_time, **m.set_parameter("controller", name)})
+        previous = name
     return {"answers": answers}
 
 

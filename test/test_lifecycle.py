@@ -105,7 +105,7 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     cfg, dplant, ctrl = designs
     env = ros_env()
     cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--out", str(tmp_path)]
-    cmd += ["--json", "-q", "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "4"]
+    cmd += ["--json", "-q", "--mode", "lockstep", "--open-loop-s", "0", "--closed-loop-s", "6"]
     cmd += ["--controller", "dlqg"]
     sil = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -117,16 +117,16 @@ def test_runtime_switch_is_bumpless_and_equals_the_offline_loop(tmp_path, design
     assert sil.returncode == 0, stderr[-3000:]
     assert all(a["successful"] for a in answers["answers"]), answers
     summary = json.loads(stdout)
-    assert summary["lost_commands"] == 0 and summary["n_samples"] == 4000
+    assert summary["lost_commands"] == 0 and summary["n_samples"] == 6000
     switches = _switches((tmp_path / "logs" / "controller_node.log").read_text())
     assert [n for n, _ in switches] == ["lqg", "off"]
     rate = cfg.simulation.rate_hz
     k_switch = [int(round(t * rate)) for _, t in switches]
-    # Each applied after its request and before the next one, the last with room for its
-    # crossfade (lockstep runs as fast as the nodes do, so how many samples pass while the node
-    # loads the design depends on the machine's load and its threads' turns: here 3 to 1416
-    # samples to load the lqg, so the requests are 2500 apart).
-    assert 500 <= k_switch[0] < 3000 <= k_switch[1] < 4000 - RAMP - 10, k_switch
+    # Each applied after its request, the second requested once the first took effect (the
+    # probe waits for it: lockstep runs as fast as the nodes do, so how many samples pass
+    # while the node loads the design depends on the machine's load and its threads' turns,
+    # 3 to 2880 samples here), the last with room for its crossfade.
+    assert 500 <= k_switch[0] and 3000 <= k_switch[1] < 6000 - RAMP - 10, k_switch
     assert k_switch[1] - k_switch[0] > RAMP + 50, k_switch  # a steady stretch of lqg between
 
     m = read_recording(tmp_path / "sil.mcap").monitor

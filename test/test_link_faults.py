@@ -395,17 +395,19 @@ def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loo
     assert run.commands_logged(run.start_ns + 20_000_000, run.end_ns) == 0
     _check_recovery(run, backlog=True)
     # Bumpless: from the zeros the plant applied, the voltages ramp in; no step of the applied
-    # voltages over the ramp beyond the 99th percentile of the steady loop's steps before the
-    # pause (the backlog once used the ramp up: 0 V to 600 V in one sample).
+    # voltages over the ramp beyond the largest of the steady loop's second before the pause
+    # (the backlog once used the ramp up: 0 V to 600 V in one sample, against 246 V). Max
+    # against max: the ramp's largest of ~30 steps exceeds the steady 99th percentile in about
+    # a quarter of ramps that change nothing (one CI-like run: 106 V against 99 V).
     m, dt_ns = run.rec.monitor, int(1e9 / run.rate_hz)
     steps = np.abs(np.diff(m.V, axis=0)).max(axis=1)
     t_stop, t_end = run.first_sample_after(run.start_ns), run.first_sample_after(run.end_ns)
     stamps = m.stamps_ns[1:]
     steady = steps[(stamps > t_stop - 1_000_000_000) & (stamps < t_stop - 10 * dt_ns)]
     ramp = steps[(stamps >= t_end - 5 * dt_ns) & (stamps <= t_end + (RESYNC_RAMP + 10) * dt_ns)]
-    normal = float(np.percentile(steady, 99))
-    print(f"applied-voltage steps: steady 99th percentile {normal:.0f} V, after the pause "
-          f"{ramp.max():.0f} V")  # fmt: skip
+    normal = float(steady.max())
+    print(f"applied-voltage steps: steady largest {normal:.0f} V (99th percentile "
+          f"{np.percentile(steady, 99):.0f} V), after the pause {ramp.max():.0f} V")  # fmt: skip
     assert ramp.max() <= normal, (ramp.max(), normal)
 
 

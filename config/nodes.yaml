@@ -92,10 +92,10 @@ controller_node:
     max_gap_periods: 10
     # offer the control switch control_enable (std_srvs/SetBool) in the node's namespace
     control_service: true
-    # nodes (full names) allowed to call the control switch: a request is refused while any other node has a client of it; []: anyone
+    # nodes (full names) allowed to call the control switch: a request from any other node (the client endpoint it came from says which) is refused; []: anyone
     control_callers: []
-    # after a re-synchronisation, ramp the voltages in over this many samples; 0: no ramp; 0 <= value <= 100000
-    resync_ramp_periods: 20
+    # ramp the voltages in over this many answers on every way back from zeros (watchdog, re-synchronisation, activation, switch-on); 0: no ramp; 0 <= value <= 100000
+    ramp_in_periods: 20
 
 recorder_node:
   ros__parameters:

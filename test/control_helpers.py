@@ -55,8 +55,20 @@ def lockstep_loop(dplant, voltage_limit: float, n: int, command, draw):
     return z, V
 
 
-def enabled_from(stepper, k_on: int):
+RAMP_IN = 20  # the controller node's ramp_in_periods default
+
+
+def enabled_from(stepper, k_on: int, ramp: int = RAMP_IN):
     """The ``command`` of :func:`lockstep_loop` of a controller switched on from rest at
-    sample ``k_on`` (zeros before: control off)."""
+    sample ``k_on`` (zeros before: control off), its output ramped in from the zeros: scaled
+    by j / (ramp + 1) on the j-th answer, j <= ``ramp`` (none at sample 0: the plant at rest)."""
     zeros = np.zeros(stepper.dctrl.Dd.shape[0])
-    return lambda k, y: stepper.command(y)[0] if k >= k_on else zeros
+    ramp = ramp if k_on > 0 else 0
+
+    def command(k: int, y: np.ndarray) -> np.ndarray:
+        if k < k_on:
+            return zeros
+        j = k - k_on + 1
+        return stepper.command(y, j / (ramp + 1) if j <= ramp else 1.0)[0]
+
+    return command

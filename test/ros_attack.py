@@ -7,6 +7,7 @@
     python ros_attack.py flood SECONDS                          forged commands as fast as
                                                                possible; sensor samples counted
     python ros_attack.py switch true|false [--name NODE]        call /tail/control_enable
+    python ros_attack.py idle-client SECONDS [--name NODE]      hold a client of it, never call
 
 Each prints one JSON object: what it did, and the last diagnostics of every node it heard
 ({node: {"level", "message", "values"}}) under "diagnostics", and the largest applied voltage
@@ -168,9 +169,20 @@ def switch(a: Attacker, data: bool) -> dict:
     return {"success": bool(result.success), "message": result.message}
 
 
+def idle_client(a: Attacker, seconds: float) -> dict:
+    """A bystander: a client of the control switch that never calls it (bounded)."""
+    client = a.node.create_client(SetBool, "/tail/control_enable")
+    print("holding a client", flush=True)  # for the test: it is in the graph from now
+    a.spin(min(seconds, 120.0))
+    return {"service_seen": client.service_is_ready()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("action", choices=("forge-stamps", "rogue-commands", "flood", "switch"))
+    parser.add_argument(
+        "action",
+        choices=("forge-stamps", "rogue-commands", "flood", "switch", "idle-client"),
+    )
     parser.add_argument("args", nargs="*")
     parser.add_argument("--name", default="intruder")
     args = parser.parse_args()
@@ -182,6 +194,8 @@ def main() -> None:
         out = rogue_commands(a, float(args.args[0]), float(args.args[1]))
     elif args.action == "flood":
         out = flood(a, float(args.args[0]))
+    elif args.action == "idle-client":
+        out = idle_client(a, float(args.args[0]))
     else:
         out = switch(a, args.args[0] == "true")
     out["diagnostics"] = a.diagnostics

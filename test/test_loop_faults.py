@@ -5,7 +5,11 @@ default tail's models are built once per module (``models`` of test_nodes)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -106,19 +110,59 @@ def test_a_rogue_commander_cannot_drive_the_actuators_of_a_signed_loop(
             stop(proc)
 
 
-def test_the_control_switch_refuses_a_foreign_caller(tmp_path, loop_rate):
+@contextlib.contextmanager
+def _bystander(env: dict, tmp_path: Path, seconds: float = 60.0):
+    """A node named /bystander holding a client of the control switch, never calling it."""
+    log = tmp_path / "bystander.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, str(ATTACK), "idle-client", str(seconds), "--name", "bystander"],
+            env=env, stdout=out, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30.0
+        while "holding a client" not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        yield proc
+    finally:
+        stop(proc)
+
+
+def test_the_control_switch_refuses_a_foreign_caller_and_no_bystander_blocks_it(
+    tmp_path, loop_rate
+):
+    """The caller is the node whose client sent the request (its endpoint in the graph), not
+    any node holding a client: the measured fault was a node that merely held one (never
+    calling) making the controller refuse the authorised caller's every request."""
     env, procs = _loop(tmp_path, loop_rate, signed=True, control_callers="[/sil_supervisor]")
     try:
-        refused = _attack(env, "switch", "false", "--name", "intruder")
-        assert not refused["success"] and "/intruder" in refused["message"]
-        c = _values(refused, "controller_node")
-        assert c["enabled"] == "True" and int(c["refused_requests"]) == 1
-        allowed = _attack(env, "switch", "false", "--name", "sil_supervisor")
-        assert allowed["success"]
-        assert _values(allowed, "controller_node")["enabled"] == "False"
+        with _bystander(env, tmp_path):
+            refused = _attack(env, "switch", "false", "--name", "intruder")
+            assert not refused["success"] and "/intruder may not" in refused["message"]
+            c = _values(refused, "controller_node")
+            assert c["enabled"] == "True" and int(c["refused_requests"]) == 1
+            allowed = _attack(env, "switch", "false", "--name", "sil_supervisor")
+            assert allowed["success"], allowed["message"]
+            c = _values(allowed, "controller_node")
+            assert c["enabled"] == "False" and int(c["refused_requests"]) == 1
     finally:
         for p in procs:
             stop(p)
+
+
+def test_sil_switches_control_on_beside_a_bystander_client(tmp_path, loop_rate):
+    """``tail-buffet sil`` (realtime: control on through the switch) with an idle client of the
+    switch on its domain: it ran to the end, control on."""
+    env = ros_env()
+    cmd = [sys.executable, "-m", "tail_buffet_ros.cli.main", "sil", "--json", "-q"]
+    cmd += ["--out", str(tmp_path / "sil"), "--mode", "realtime", *loop_rate.sil_args()]
+    cmd += ["--open-loop-s", "1", "--closed-loop-s", "1"]
+    with _bystander(env, tmp_path):
+        run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    summary = json.loads(run.stdout)
+    assert summary["diagnostics"]["controller_node"]["enabled"] in (True, "True"), summary
 
 
 @pytest.mark.skipif(not FIFO, reason="SCHED_FIFO is not permitted here")

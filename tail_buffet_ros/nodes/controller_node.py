@@ -32,8 +32,14 @@ clock, so they answer no sample: the plant's own ``command_hold_periods`` zeroes
 and answers again when samples return. Malformed samples are counted and not answered.
 Faults never lock control out: after any gap (lost samples, a cut link, a restarted plant, this
 node paused) the controller re-synchronises on the newest sample (``sample_sync``: the rules, and
-why forged stamps cannot reset it), restarts its state from rest with the output ramped in, and
-answers only the newest sample of a backlog.
+why forged stamps cannot reset it), restarts its state from rest, and answers only the newest
+sample of a backlog.
+
+Every way back from zero voltages ramps in (bumpless): after a watchdog trip, a
+re-synchronisation, an activation (a new process too) and a switch-on, the output is scaled by
+j / (N + 1) on the j-th answer, N = ``ramp_in_periods`` (:meth:`ControllerNode._ramp_in`). The
+one exception is the plant's first sample (stamp 0): the plant starts from rest, so there is
+nothing to ramp from, and a run from its start equals the offline loop sample for sample.
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ from ..simulation.sampled_tail import (  # noqa: E402
     voltage_limiter,
 )
 from . import message_auth, runtime, sample_sync  # noqa: E402
+from .service_callers import ServiceCallers  # noqa: E402
 
 from .parameters import (  # noqa: E402
     DEFAULT_TAIL,
@@ -182,6 +189,7 @@ class ControllerNode(LifecycleNode):
         self.pending = []
         self.switcher.restart()
         self.last_sample, self.tripped = None, False
+        self._ramp_in()  # the plant applied zeros while this node was silent (or not there)
         self.get_logger().info(f"active: answering sensor samples ({self.name})")
         self._due_diagnostics_now()
         if self.next_design is not None:
@@ -241,11 +249,13 @@ class ControllerNode(LifecycleNode):
 
     def _disconnect(self) -> None:
         """Drop what configure made (the diagnostics and the lifecycle services stay)."""
-        for name in ("sensor_sub", "enable_service", "pub_cmd"):
+        for name in ("callers", "sensor_sub", "enable_service", "pub_cmd"):
             entity = getattr(self, name, None)
             if entity is None:
                 continue
-            if name == "pub_cmd":
+            if name == "callers":
+                entity.close()
+            elif name == "pub_cmd":
                 self.destroy_lifecycle_publisher(entity)
             elif name == "sensor_sub":
                 self.destroy_subscription(entity)
@@ -297,7 +307,7 @@ class ControllerNode(LifecycleNode):
         self.pending: list[tuple[bytes, dict]] = []  # samples taken (raw, info), not handled
         self.stepped: tuple[int, np.ndarray] | None = None  # the last sample stepped, answer
         self.answered_key: int | None = None  # the stamp of the last answer published
-        self.ramp_left = 0  # samples of the output ramp after a resync still to go
+        self.ramp_left = 0  # answers of the output ramp still to go (_ramp_in)
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
         self.switched_at_s: float | None = None  # plant time of the last run-time switch
@@ -324,6 +334,8 @@ class ControllerNode(LifecycleNode):
             self.enable_service = self.create_service(
                 SetBool, interface.CONTROL_ENABLE, self._on_enable
             )
+            if p.control_callers:
+                self.callers = ServiceCallers(self, self.enable_service)
 
     def _on_sample(self, data: bytes, info: dict) -> None:
         self.pending.append((data, info))  # handled in _answer: see there
@@ -397,11 +409,17 @@ class ControllerNode(LifecycleNode):
         self.counts["resyncs"] += 1
         self.limiter.reset()  # the plant applied zeros during the gap
         self.switcher.restart()
-        self.ramp_left = self.params.resync_ramp_periods
+        self._ramp_in()
         self.get_logger().info(
             f"sample stamps re-synchronised at plant time {key * 1e-9:g} s: controller state "
             "from rest"
         )
+
+    def _ramp_in(self) -> None:
+        """Ramp the output in from zeros over the next ``ramp_in_periods`` answers: the
+        voltages the plant applied were zeros (its command hold after a gap, the watchdog's,
+        control off, this node inactive or not yet started)."""
+        self.ramp_left = self.params.ramp_in_periods
 
     def _command(self, key: int, y: np.ndarray) -> np.ndarray:
         """The voltages answering sample ``key`` (zeros while control is off or stopping)."""
@@ -409,12 +427,15 @@ class ControllerNode(LifecycleNode):
             self._switch_to_next(key)
         if not self.enabled and self.enable_at_ns is not None and key >= self.enable_at_ns:
             self.enabled, self.enable_at_ns = True, None
+            self._ramp_in()
             self.get_logger().info(f"control on at plant time {key * 1e-9:g} s ({self.name})")
+        if key == 0:
+            self.ramp_left = 0  # the plant's first sample: it starts from rest
         if self.stopping or not self.enabled:
             return self._limited(self.zeros)
         scale = 1.0
-        if self.ramp_left > 0:  # bumpless: the plant applied zeros during the gap
-            ramp = self.params.resync_ramp_periods
+        if self.ramp_left > 0:  # bumpless: the plant applied zeros before
+            ramp = self.params.ramp_in_periods
             scale = (ramp - self.ramp_left + 1) / (ramp + 1)  # advanced per answer (_answer)
         command, limited = self.switcher.command(y, scale)
         self.counts["clamped_commands"] += int(limited)
@@ -571,6 +592,7 @@ class ControllerNode(LifecycleNode):
             return
         if not self.tripped:
             self.tripped = True
+            self._ramp_in()  # from the zeros it publishes when samples return
             self.counts["watchdog_trips"] += 1
             self.get_logger().warning(
                 f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
@@ -585,18 +607,16 @@ class ControllerNode(LifecycleNode):
         self.counts["zero_commands"] += 1
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
-        foreign = self._foreign_callers()
-        if foreign:
+        refusal = self._refusal()
+        if refusal:
             self.counts["refused_requests"] += 1
             response.success = False
-            response.message = (
-                f"refused: {', '.join(foreign)} may not switch control (control_callers: "
-                f"{', '.join(self.params.control_callers)})"
-            )
+            response.message = refusal
             self.get_logger().warning(response.message)
             return response
         if request.data != self.enabled:
             self.switcher.restart()  # start (or stop) from rest
+            self._ramp_in()
         self.enabled = bool(request.data)
         response.success = True
         response.message = f"control {'on' if self.enabled else 'off'} ({self.name})"
@@ -604,18 +624,18 @@ class ControllerNode(LifecycleNode):
         self._publish_diagnostics()
         return response
 
-    def _foreign_callers(self) -> list[str]:
-        """Nodes other than ``control_callers`` with a client of the control switch. rclpy
-        gives a request no caller identity, so the ROS graph is asked who could have sent it:
-        the writers of the service's request topic (DDS naming ``rq<service>Request``)."""
-        allowed = set(self.params.control_callers)
+    def _refusal(self) -> str:
+        """Why the request being answered is refused ("": it is not): with ``control_callers``
+        set, its sender must be one of them, proven by the client endpoint it came from
+        (:mod:`service_callers`); other nodes merely holding a client change nothing."""
+        allowed = self.params.control_callers
         if not allowed:
-            return []
-        writers = self.get_publishers_info_by_topic(
-            f"rq{self.enable_service.service_name}Request", no_mangle=True
-        )
-        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in writers}
-        return sorted(names - allowed)
+            return ""
+        caller = self.callers.caller(self.waiter.header.request_id.sequence_number)
+        if caller in allowed:
+            return ""
+        who = caller or "a caller the ROS graph does not name"
+        return f"refused: {who} may not switch control (control_callers: {', '.join(allowed)})"
 
     def _publish_diagnostics(self) -> None:
         state = self.lifecycle_state

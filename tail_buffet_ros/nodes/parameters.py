@@ -196,12 +196,13 @@ class ControllerParameters(LoopParameters):
     )
     control_callers: tuple[str, ...] = param(
         (),
-        "nodes (full names) allowed to call the control switch: a request is refused while "
-        "any other node has a client of it; []: anyone",
+        "nodes (full names) allowed to call the control switch: a request from any other "
+        "node (the client endpoint it came from says which) is refused; []: anyone",
     )
-    resync_ramp_periods: int = param(
+    ramp_in_periods: int = param(
         20,
-        "after a re-synchronisation, ramp the voltages in over this many samples; 0: no ramp",
+        "ramp the voltages in over this many answers on every way back from zeros (watchdog, "
+        "re-synchronisation, activation, switch-on); 0: no ramp",
         lo=0,
         hi=100_000,
     )

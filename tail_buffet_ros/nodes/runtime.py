@@ -268,6 +268,7 @@ class Waiter:
 
     def __init__(self, node: Node, subscriptions: Sequence, services: Sequence = ()) -> None:
         self.subscriptions, self.services = list(subscriptions), list(services)
+        self.header = None  # of the request being answered (its caller: service_callers)
         self._wait_set = _rclpy.WaitSet(
             len(self.subscriptions), 0, 0, 0, len(self.services), 0, node.context.handle
         )
@@ -291,6 +292,7 @@ class Waiter:
                 with srv.handle:
                     request, header = srv.handle.service_take_request(srv.srv_type.Request)
                 if header is not None:
+                    self.header = header
                     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
 
 

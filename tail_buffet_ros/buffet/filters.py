@@ -253,7 +253,8 @@ def _rank1_error(H: np.ndarray, G: np.ndarray) -> float:
     hh = np.sum(np.abs(H) ** 2, axis=1)
     gg = np.sum(np.abs(G) ** 2, axis=1)
     cross = np.abs(np.einsum("kj,kj->k", G.conj(), H)) ** 2
-    return float(np.sqrt(np.sum(hh**2 + gg**2 - 2 * cross) / np.sum(gg**2)))
+    # >= 0 exactly; rounding makes it slightly negative for an exact fit (a coherent white load)
+    return float(np.sqrt(max(np.sum(hh**2 + gg**2 - 2 * cross), 0.0) / np.sum(gg**2)))
 
 
 def companion_realisation(

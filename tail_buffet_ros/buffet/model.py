@@ -18,7 +18,7 @@ from ..exceptions import DataFileError
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
 from ..quality import warn
-from .psd_file import read_cross_spectrum
+from .psd_file import check_rms_force, read_cross_spectrum
 from .filters import BuffetFilter, fit_filters, psd_error
 from .pod import PODModes, cached_pod
 from .spectra import CrossSpectrum, synthetic_cross_spectrum
@@ -30,6 +30,9 @@ FILTER_SCHEMA = "buffet-filter-3"
 #: The largest relative PSD error of the fitted filters that still stands for the target (the
 #: default tail's: 3.3 %; a spectrum with its energy at one frequency fitted to 100 %).
 PSD_ERROR_TOLERANCE = 0.25
+#: How far (relative) a measured file's first and last frequencies may lie inside the band's
+#: ends (a file written with a few digits of 2 pi f).
+BAND_COVERAGE_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -48,7 +51,12 @@ class BuffetModel:
 
 
 def target_spectrum(config: TailConfig) -> CrossSpectrum:
-    """The configured S_FF on the band grid: synthetic model or a measured file."""
+    """The configured S_FF on the band grid: synthetic model or a measured file.
+
+    A file is checked against the config too: its key points on the fin (planform, within the
+    thickness) and distinct, its frequencies spanning ``buffet.band_hz`` with at least 16
+    inside, and each point's rms force inside the band within the file's allowed range.
+    """
     b = config.buffet
     if b.source == "synthetic":
         omega = 2 * np.pi * np.linspace(b.band_hz[0], b.band_hz[1], b.n_frequencies)
@@ -62,19 +70,49 @@ def target_spectrum(config: TailConfig) -> CrossSpectrum:
             omega,
         )
     spectrum = read_cross_spectrum(b.file)
-    for i, (x, y, _) in enumerate(spectrum.points):
+    half_thickness = 0.5 * config.geometry.thickness
+    for i, (x, y, z) in enumerate(spectrum.points):
         if not config.geometry.contains(x, y, tol=1e-6):
             raise DataFileError(
                 f"buffet file {b.file}: key point {i} at x = {x}, y = {y} lies "
-                f"outside the planform of the config"
+                f"outside the planform of the config; allowed: (x, y) on the planform (m)"
             )
+        # (x, z, y) in aircraft axes puts every point at the root and on the planform
+        if abs(z) > half_thickness + 1e-6:
+            raise DataFileError(
+                f"buffet file {b.file}: key point {i} at z = {z:g} m lies off the fin; "
+                f"allowed: |z| <= geometry.thickness / 2 = {half_thickness:g} m"
+            )
+    _, first, inverse = np.unique(spectrum.points, axis=0, return_index=True, return_inverse=True)
+    first_of = first[inverse.ravel()]  # the first point at each point's location
+    repeated = np.flatnonzero(first_of != np.arange(spectrum.n_points))
+    if repeated.size:
+        j = int(repeated[0])
+        i = int(first_of[j])
+        raise DataFileError(
+            f"buffet file {b.file}: key points {i} and {j} coincide at "
+            f"{spectrum.points[j].tolist()}; allowed: distinct points"
+        )
     lo, hi = 2 * np.pi * np.array(b.band_hz)
-    inside = (spectrum.omega >= lo) & (spectrum.omega <= hi)
+    w = spectrum.omega
+    # A file that stops short of the band leaves the filters to extrapolate over modes (and is
+    # how omega in Hz instead of rad/s shows: the band's top is 2 pi beyond the file's).
+    if w[0] > lo * (1 + BAND_COVERAGE_TOL) or w[-1] < hi * (1 - BAND_COVERAGE_TOL):
+        raise DataFileError(
+            f"buffet file {b.file}: omega covers {w[0] / (2 * np.pi):.4g} .. "
+            f"{w[-1] / (2 * np.pi):.4g} Hz, not all of buffet.band_hz = {list(b.band_hz)}; "
+            "allowed: a file whose frequencies (rad/s) span the band, or a band within them"
+        )
+    inside = (w >= lo) & (w <= hi)
     if inside.sum() < 16:
         raise DataFileError(
             f"buffet file {b.file}: only {int(inside.sum())} frequencies inside "
             f"buffet.band_hz = {list(b.band_hz)}; allowed: at least 16"
         )
+    # the file's rms was checked over all its frequencies, the loads are those inside the band
+    check_rms_force(
+        b.file, w[inside], spectrum.S[inside], f" inside buffet.band_hz = {list(b.band_hz)}"
+    )
     return CrossSpectrum(
         omega=spectrum.omega[inside],
         S=spectrum.S[inside],

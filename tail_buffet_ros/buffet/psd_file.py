@@ -18,8 +18,10 @@ other values is an error naming both lines.
 Reading refuses, in one line naming the file and the array or row: non-regular files (FIFO,
 device, directory), files over 256 MiB (.csv: 64 MiB), truncated or foreign archives, arrays
 over 1 GiB or not numeric (no pickles), complex or non-finite omega/points/areas, areas that are
-not (N,) and > 0, an S_FF that is zero at every frequency, not Hermitian or not non-negative
-definite.
+not (N,) and > 0, an S_FF that is zero at every frequency, not Hermitian, not non-negative
+definite, with entries that overflow the float range in these checks, or with a key point's rms
+force outside :data:`RMS_FORCE_RANGE`. What a file must fit in the config (planform, band) is
+checked by ``model.target_spectrum``.
 """
 
 from __future__ import annotations
@@ -259,7 +261,9 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
             f"buffet file {path}: points must be (N, 2) or (N, 3) with N >= 1; got {points.shape}"
         )
     if not np.all(np.isfinite(points)):
-        raise DataFileError(f"buffet file {path}: points has NaN or infinite entries")
+        raise DataFileError(
+            f"buffet file {path}: points has NaN or infinite entries; allowed: finite numbers (m)"
+        )
     if areas is not None:
         if areas.shape != (N,):
             raise DataFileError(
@@ -278,7 +282,30 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
             f"({omega.size}, {N}, {N}); got {S.shape}"
         )
     if not np.all(np.isfinite(S)):
-        raise DataFileError(f"buffet file {path}: S_FF has NaN or infinite entries")
+        raise DataFileError(
+            f"buffet file {path}: S_FF has NaN or infinite entries; allowed: finite numbers"
+        )
+    # Entries near the float maximum overflow the checks' sums: said as such, not as a numpy
+    # RuntimeWarning followed by a verdict on inf or NaN.
+    with np.errstate(over="raise", invalid="raise"):
+        try:
+            _check_matrices(path, omega, S)
+            check_rms_force(path, omega, S)
+        except FloatingPointError:
+            largest = max(np.abs(S.real).max(), np.abs(S.imag).max())
+            raise DataFileError(
+                f"buffet file {path}: S_FF (largest entry {largest:.3g}) over omega (up to "
+                f"{omega[-1]:.3g} rad/s) overflows the float range; allowed: an rms force of "
+                f"{RMS_FORCE_RANGE[0]:g} .. {RMS_FORCE_RANGE[1]:g} N at every key point"
+            ) from None
+    pts = np.hstack([points, np.zeros((N, 1))]) if points.shape[1] == 2 else points
+    return CrossSpectrum(
+        omega=omega, S=S, points=pts, areas=None if areas is None else np.asarray(areas)
+    )
+
+
+def _check_matrices(path, omega, S) -> None:
+    """S_FF not zero everywhere, Hermitian and non-negative definite at every frequency."""
     scale = np.max(np.abs(S), axis=(1, 2))
     if not np.any(scale > 0):
         raise DataFileError(
@@ -302,6 +329,11 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
             f"{omega[k]:g} rad/s (lowest eigenvalue {lam[k, 0]:.3e}, highest "
             f"{lam[k, -1]:.3e}); allowed: lowest >= -{DEFINITE_TOL:g} x highest"
         )
+
+
+def check_rms_force(path, omega, S, where: str = "") -> None:
+    """Each key point's rms force within :data:`RMS_FORCE_RANGE` over ``omega`` (``where``
+    names a sub-band in the message)."""
     # The variance of a two-sided PSD in rad/s over the given band: (1/pi) int_0^inf S_ii.
     diag = np.real(np.diagonal(S, axis1=1, axis2=2))
     rms = np.sqrt(np.maximum(np.trapezoid(diag, omega, axis=0), 0.0) / np.pi)
@@ -310,10 +342,6 @@ def validate_cross_spectrum(path, omega, S, points, areas=None) -> CrossSpectrum
     if bad.size:
         k = int(bad[np.argmax(np.abs(np.log10(np.maximum(rms[bad], 1e-300))))])
         raise DataFileError(
-            f"buffet file {path}: S_FF's rms force at point {k} = {rms[k]:.3g} N is invalid; "
-            f"allowed: {lo:g} .. {hi:g} N (a fin's buffet load at a key point)"
+            f"buffet file {path}: S_FF's rms force{where} at point {k} = {rms[k]:.3g} N is "
+            f"invalid; allowed: {lo:g} .. {hi:g} N (a fin's buffet load at a key point)"
         )
-    pts = np.hstack([points, np.zeros((N, 1))]) if points.shape[1] == 2 else points
-    return CrossSpectrum(
-        omega=omega, S=S, points=pts, areas=None if areas is None else np.asarray(areas)
-    )

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
+from ..controllers import OUTPUT_CONTROLLER_NAMES
 from ..quality import warn
 from .control_cmd import with_controller
 

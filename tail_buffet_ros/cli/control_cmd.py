@@ -8,7 +8,7 @@ import logging
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
-from ..control_design.registry import CONTROLLERS
+from ..controllers import CONTROLLERS
 from ..config.tail import TailConfig
 from ..metrics import reduction, three_sigma
 from ..quality import warn

@@ -21,7 +21,7 @@ from typing import Any
 from ..exceptions import SilError
 from ..config.tail import default_config_path
 from ..nodes.ros_env import fifo_permitted, random_domain_id
-from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
+from ..controllers import OUTPUT_CONTROLLER_NAMES
 from .arguments import namespace_argument, tails_argument
 from .. import interface
 

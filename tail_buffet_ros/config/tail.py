@@ -21,15 +21,14 @@ from typing import Any, Iterable, TYPE_CHECKING
 
 import yaml
 
-from ..control_design.registry import CONTROLLER_NAMES
+from ..controllers import CONTROLLER_NAMES
 from ..exceptions import ConfigError
 from ..io.bounded_load import read_bounded, shown
+from .piezo import RHO_RANGE, Piezo, StrainForm, StressForm  # noqa: F401  (the tail's piezo)
 from .schema import build, spec
 
 if TYPE_CHECKING:
     import numpy as np
-
-Matrix = tuple[tuple[float, ...], ...]
 
 #: Most patches (and most sensors) of a tail; the overlap check is quadratic in their number.
 MAX_PATCHES = 200
@@ -38,8 +37,6 @@ MAX_THICKNESS_TO_CHORD = 0.25
 #: Taper ratios tip_chord / root_chord of a fin (a tip ten times the root chord made a plate
 #: whose first mode was 0.25 Hz); rectangular (1) and mildly inverse-tapered plates included.
 MIN_TAPER, MAX_TAPER = 0.05, 1.5
-#: Plausible densities of solids (kg/m^3): aerogels excepted, nothing denser than osmium.
-RHO_RANGE = (10.0, 25000.0)
 
 
 @dataclass(frozen=True)
@@ -112,65 +109,6 @@ class Mesh:
 
     n_chord: int = spec(lo=1, hi=400)
     n_span: int = spec(lo=1, hi=400)
-
-
-@dataclass(frozen=True)
-class StressForm:
-    """Piezo constants in the stress form of Eqs. (3)-(4): c^E (6x6), e (6x3), eps^S (3x3)."""
-
-    c_E: Matrix = spec(unit="Pa")
-    e: Matrix = spec(unit="C/m^2")
-    eps_S: Matrix = spec(unit="F/m")
-
-
-@dataclass(frozen=True)
-class StrainForm:
-    """Manufacturer constants of Eqs. (1)-(2): s^E (6x6), d (6x3), eps^sigma (3x3); see Eq. (5)."""
-
-    s_E: Matrix = spec(unit="1/Pa")
-    d: Matrix = spec(unit="m/V")
-    eps_T: Matrix = spec(unit="F/m")
-
-
-@dataclass(frozen=True)
-class Piezo:
-    """Patch material and thickness; poled along z (thickness), bottom electrode grounded."""
-
-    name: str = spec(max_len=200)
-    thickness: float = spec(lo=1e-6, hi=0.05, unit="m")
-    rho: float = spec(lo=RHO_RANGE[0], hi=RHO_RANGE[1], unit="kg/m^3")
-    voigt_order: str = spec(choices=("ansys", "ieee"))
-    stress_form: StressForm | None = spec(None)
-    strain_form: StrainForm | None = spec(None)
-
-    def __post_init__(self) -> None:
-        if (self.stress_form is None) == (self.strain_form is None):
-            raise ValueError(
-                "give exactly one of piezo.stress_form (c_E, e, eps_S) or "
-                "piezo.strain_form (s_E, d, eps_T)"
-            )
-        shapes = {
-            "c_E": (6, 6),
-            "e": (6, 3),
-            "eps_S": (3, 3),
-            "s_E": (6, 6),
-            "d": (6, 3),
-            "eps_T": (3, 3),
-        }
-        form = self.stress_form or self.strain_form
-        for fld in dataclasses.fields(form):
-            value = getattr(form, fld.name)
-            rows, cols = shapes[fld.name]
-            if len(value) != rows or any(len(r) != cols for r in value):
-                raise ValueError(
-                    f"piezo.{fld.name} must be a {rows}x{cols} matrix (list of {rows} "
-                    f"rows of {cols} numbers)"
-                )
-        # Plausibility of the constants (symmetric positive-definite c_E/s_E and permittivities,
-        # bounded coupling, Eq. 5 giving a positive-definite eps_S): materials.py says how.
-        from ..structure.materials import check_piezo_constants
-
-        check_piezo_constants(self)
 
 
 #: Where a patch may sit: one face of the host, or a bimorph pair on both; a layout study tries

@@ -55,7 +55,7 @@ import scipy.linalg
 
 from ..simulation.discretize import plant_dynamics
 from .plant import Plant
-from .registry import controller_kind
+from ..controllers import controller_kind
 
 log = logging.getLogger(__name__)
 
@@ -588,18 +588,19 @@ def design(
     sampling: Sampling | None = None,
     robust: RobustWeights | None = None,
 ) -> Controller:
-    """One controller of :data:`registry.CONTROLLERS` at weight ``rho`` (R = rho I, or
-    rho diag(r_scale) with per-patch budgets); ``start``: a warm-start gain; ``sampling``: the
-    loop it will run in (needed by the sampled-only designs; ``lqr`` is then the discrete
-    bound); ``robust``: the robust design's weights (``rdlqg``; none: those of a nominal
-    model, no shaping)."""
+    """One controller of the registry (``controllers.CONTROLLERS``) at weight ``rho`` (R =
+    rho I, or rho diag(r_scale) with per-patch budgets); ``start``: a warm-start gain;
+    ``sampling``: the loop it will run in (needed by the sampled-only designs; ``lqr`` is then
+    the discrete bound); ``robust``: the robust design's weights (``rdlqg``; none: those of a
+    nominal model, no shaping)."""
     kind = controller_kind(name)
     if kind.sampled_only and sampling is None:
         raise ValueError(f"controller {name!r} is designed for a sampled loop; give sampling")
     options = DesignOptions(sensor_noise, start, hsv_tolerance, sampling, robust)
+    design_function = globals()[kind.design_function]  # named by the registry
     if r_scale is None or not kind.weighted:
-        return kind.design(plant, rho, options)
-    ctrl = kind.design(plant, rho * np.asarray(r_scale), options)
+        return design_function(plant, rho, options)
+    ctrl = design_function(plant, rho * np.asarray(r_scale), options)
     return dataclasses.replace(ctrl, rho=rho, r_scale=np.asarray(r_scale, float))
 
 

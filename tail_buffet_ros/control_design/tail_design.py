@@ -25,7 +25,7 @@ from ..structure.fe_model import FE_SCHEMA
 from ..structure.modal import Structure
 from .performance import close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
-from .registry import controller_kind
+from ..controllers import controller_kind
 from .requirements import RequirementCheck
 from .synthesis import Controller, RobustWeights, Sampling, design
 from .tuning import Tuned, hold_to, spend_budgets, tune

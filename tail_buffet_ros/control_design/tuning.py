@@ -33,7 +33,7 @@ from ..metrics import reduction, three_sigma
 from ..quality import warn
 from .performance import Statistics, close_loop, statistics
 from .plant import Plant
-from .registry import controller_kind
+from ..controllers import controller_kind
 from .synthesis import Controller, Sampling, design
 
 Evaluate = Callable[[Plant, Controller], Statistics]

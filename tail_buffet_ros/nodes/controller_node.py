@@ -476,7 +476,7 @@ class ControllerNode(LifecycleNode):
     def _load_next(self, controller: str) -> str | None:
         """Start loading the design ``controller`` from the cache in a thread (the loop runs
         on; the switch happens at the first sample after it is loaded); why not, if it can't."""
-        from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
+        from ..controllers import OUTPUT_CONTROLLER_NAMES
         from ..control_design.tail_design import design_ready
 
         name = self._design_name(controller) or self.cfg.control.controller

@@ -13,7 +13,7 @@ from typing import Any
 
 from .. import interface
 from ..exceptions import ConfigError
-from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
+from ..controllers import OUTPUT_CONTROLLER_NAMES
 from ..config.schema import build, describe_range, spec
 
 DEFAULT_TAIL = "default"  # the packaged config/tail_buffet.yaml

@@ -14,7 +14,7 @@ from ..control_design.tail_design import ControlProblem, control_problem, tuned_
 from ..control_design.synthesis import design
 from ..control_design.tuning import Tuned
 from ..exceptions import ConfigError
-from ..control_design.registry import OUTPUT_CONTROLLER_NAMES
+from ..controllers import OUTPUT_CONTROLLER_NAMES
 from ..config.tail import TailConfig
 from .integrate import (
     DiscreteController,

@@ -82,7 +82,7 @@ def prepare_inputs(study: StudySpec, config: TailConfig) -> StudyInputs:
     """Build the shared inputs on the client (module docstring)."""
     from ..aero.model import build_aero_model
     from ..control_design.layout import study_base
-    from ..control_design.registry import controller_kind
+    from ..controllers import controller_kind
     from ..control_design.tail_design import control_problem, spillover_modes, tuned_controller
     from ..structure.modal import Structure
 

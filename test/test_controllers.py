@@ -1,11 +1,12 @@
-"""The controller registry: every entry designs what it says, and every list derives from it."""
+"""The controller registry (``controllers.py``): every entry designs what it says, and every
+list derives from it."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tail_buffet_ros.control_design.registry import (
+from tail_buffet_ros.controllers import (
     CONTROLLERS,
     OUTPUT_CONTROLLER_NAMES,
     controller_kind,
@@ -84,5 +85,4 @@ def test_config_node_and_cli_choices_come_from_the_registry(default_raw, tmp_pat
     field = {f.name: f for f in dataclasses.fields(ControllerParameters)}["controller"]
     choices = field.metadata["choices"]
     assert set(choices) == {"config", *OUTPUT_CONTROLLER_NAMES}
-    assert not any(CONTROLLERS[n].full_state for n in OUTPUT_CONTROLLER_NAMES)
-    assert any(k.full_state for k in CONTROLLERS.values())  # the bound exists and is excluded
+    assert "lqr" in CONTROLLERS and "lqr" not in choices  # the full-state bound is excluded

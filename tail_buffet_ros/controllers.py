@@ -3,27 +3,27 @@
 Everything that lists or special-cases controllers derives from :data:`CONTROLLERS`: the tail
 config's ``control.controller`` choices, the ROS controller node's ``controller`` parameter, the
 CLI's ``--controller`` choices, the tuner's warm starts and :func:`synthesis.design`. Adding a
-controller is one :class:`ControllerKind` here and its design function in ``synthesis``.
+controller is one :class:`ControllerKind` here and its design function in
+:mod:`.control_design.synthesis`.
 
-This module imports nothing heavy (the config validates against it); a design function is named
-by its attribute in :mod:`.synthesis` and imported on first use.
+A leaf: it imports nothing of the package (the config validates against it); a design function
+is named here by its attribute in the synthesis module, which resolves it
+(``synthesis.design``).
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
-from typing import Callable
 
 
 @dataclass(frozen=True)
 class ControllerKind:
-    """One controller of the suite (the designs are in :mod:`.synthesis`)."""
+    """One controller of the suite (the designs are in :mod:`.control_design.synthesis`)."""
 
     name: str
     #: What it is, for help texts (the equations are in the synthesis module's docstring).
     summary: str
-    #: Attribute of :mod:`.synthesis`: f(plant, rho, DesignOptions) -> Controller.
+    #: Attribute of the synthesis module: f(plant, rho, DesignOptions) -> Controller.
     design_function: str
     #: Feeds back the full state (a bound): not runnable from the sensor topic.
     full_state: bool = False
@@ -35,11 +35,6 @@ class ControllerKind:
     sampled_only: bool = False
     #: Designed for the tail's uncertainty set (needs ``synthesis.RobustWeights``).
     robust: bool = False
-
-    @property
-    def design(self) -> Callable:
-        """The design function."""
-        return getattr(importlib.import_module(".synthesis", __package__), self.design_function)
 
 
 CONTROLLERS: dict[str, ControllerKind] = {

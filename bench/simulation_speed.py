@@ -23,12 +23,11 @@ import numpy as np
 from tail_buffet_ros.control_design.tail_design import control_problem, tuned_controller
 from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.simulation.windowed import WindowedLoop
-from tail_buffet_ros.simulation.integrate import (
+from tail_buffet_ros.simulation.integrate import simulate, white_noise
+from tail_buffet_ros.control_design.sampled_loop import (
     discrete_loop,
     discretize_controller,
     discretize_plant,
-    simulate,
-    white_noise,
 )
 
 

@@ -16,7 +16,7 @@ from tail_buffet_ros.buffet.spectra import CrossSpectrum
 from tail_buffet_ros.exceptions import DataFileError
 from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.buffet.psd_file import read_cross_spectrum, write_cross_spectrum
-from tail_buffet_ros.simulation.discretize import noise_covariance, noise_factor, zoh
+from tail_buffet_ros.control_design.discretize import noise_covariance, noise_factor, zoh
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,7 @@ from tail_buffet_ros.buffet.spectra import CrossSpectrum
 from tail_buffet_ros.exceptions import ConfigError, DataFileError
 from tail_buffet_ros.config.tail import TailConfig, default_config_path, load_config, parse_config
 from tail_buffet_ros.buffet.psd_file import read_cross_spectrum, write_cross_spectrum
-from tail_buffet_ros.io.resources import check_fe_memory, fe_dof_count, fe_memory_estimate
+from tail_buffet_ros.structure.memory import check_fe_memory, fe_dof_count, fe_memory_estimate
 from tail_buffet_ros.structure.assembly import assemble
 from tail_buffet_ros.structure.electrodes import build_electrode_system
 from tail_buffet_ros.structure.fe_model import solve_fe_model

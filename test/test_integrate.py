@@ -14,16 +14,18 @@ from tail_buffet_ros.control_design.synthesis import (
 )
 from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
-    DiscreteController,
     FinNoise,
     SwitchingController,
     VoltageLimiter,
+    simulate,
+    white_noise,
+)
+from tail_buffet_ros.control_design.sampled_loop import (
+    DiscreteController,
     discrete_loop,
     discretize_controller,
     discretize_plant,
     loop_statistics,
-    simulate,
-    white_noise,
 )
 
 from control_helpers import RHO, first_order_plant
@@ -133,7 +135,7 @@ def test_sensor_noise_in_the_sampled_loop_is_the_scalar_analytic_one():
     out by hand (phi = e^{-a dt}, gamma = (1 - phi) / a, l^2 = (1 - phi^2) / (2 a)). The sampled
     loop (noise register in the plant, the Lyapunov equation) must give the same; a noise per
     sample of R dt, or the noise fed to the plant instead of the measurement, would not."""
-    from tail_buffet_ros.simulation.integrate import SampledEvaluation
+    from tail_buffet_ros.control_design.sampled_loop import SampledEvaluation
 
     a, k, R, dt = 3.0, 4.0, 2e-3, 0.01
     plant, ctrl = first_order_plant(a), static_controller("k", np.array([[k]]))
@@ -264,8 +266,8 @@ def test_gain_margin_is_the_jury_boundary_of_a_scalar_loop(a, bk):
     at g = (1 + a) / (b k); with one sample of delay the characteristic polynomial is
     z^2 - a z + g b k, whose Jury conditions (1 - a + g b k > 0, 1 + a + g b k > 0 hold for
     |a| < 1, g > 0) leave g b k < 1: g = 1 / (b k)."""
-    from tail_buffet_ros.simulation.integrate import DiscretePlant
-    from tail_buffet_ros.simulation.margins import gain_margin
+    from tail_buffet_ros.control_design.sampled_loop import DiscretePlant
+    from tail_buffet_ros.control_design.margins import gain_margin
 
     plant = DiscretePlant(
         Phi=np.array([[a]]),

@@ -1,4 +1,4 @@
-"""Margins of the sampled loop (simulation.margins): common-mode gain margins both ways against
+"""Margins of the sampled loop (control_design.margins): common-mode gain margins both ways against
 the Jury boundaries of scalar loops, disk margins against their closed form for a pure-delay
 loop and against python-control's ``disk_margins`` (state-space feedback, slycot's mu) on a
 MIMO loop with its delay."""
@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from tail_buffet_ros.simulation.integrate import DiscreteController, DiscretePlant
-from tail_buffet_ros.simulation import margins
+from tail_buffet_ros.control_design.sampled_loop import DiscreteController, DiscretePlant
+from tail_buffet_ros.control_design import margins
 
 DT = 1e-3
 
@@ -87,7 +87,7 @@ def mimo_loop():
     A = scipy.linalg.block_diag(*blocks)
     B = rng.standard_normal((6, 3))
     C = rng.standard_normal((2, 6))
-    from tail_buffet_ros.simulation.discretize import zoh
+    from tail_buffet_ros.control_design.discretize import zoh
 
     Phi, Gamma = zoh(A, B, DT)
     plant = _plant(Phi, Gamma, C)

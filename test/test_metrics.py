@@ -10,13 +10,12 @@ import pytest
 from tail_buffet_ros.analysis.replay import NPERSEG, welch_segments
 from tail_buffet_ros.control_design.synthesis import design
 from tail_buffet_ros.metrics import first_mode_band, peak_reduction_pct
-from tail_buffet_ros.simulation.integrate import (
+from tail_buffet_ros.simulation.integrate import simulate, white_noise
+from tail_buffet_ros.control_design.sampled_loop import (
     discrete_loop,
     discretize_controller,
     discretize_plant,
     displacement_psd,
-    simulate,
-    white_noise,
 )
 
 
@@ -94,7 +93,7 @@ def test_displacement_psd_equals_a_solve_per_frequency(defective):
     """The PSD from one Schur form against a solve per frequency: on a lightly damped,
     non-normal loop, and on a nearly defective one (a Jordan block split by 1e-20, where a
     modal form would be 2e-7 off: cond(V) 1e10)."""
-    from tail_buffet_ros.simulation.integrate import DiscreteLoop
+    from tail_buffet_ros.control_design.sampled_loop import DiscreteLoop
 
     rng = np.random.default_rng(3)
     dt, n = 1e-3, 40

@@ -24,12 +24,8 @@ from ros_helpers import probe, ros_env, start_node, stop, wait_for_log
 from tail_buffet_ros.analysis.replay import read_recording
 from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.simulation.windowed import WindowedLoop
-from tail_buffet_ros.simulation.integrate import (
-    ControllerStepper,
-    discrete_loop,
-    simulate,
-    white_noise,
-)
+from tail_buffet_ros.simulation.integrate import ControllerStepper, simulate, white_noise
+from tail_buffet_ros.control_design.sampled_loop import discrete_loop
 from tail_buffet_ros.simulation.sampled_tail import (
     sampled_controller,
     sampled_plant,

@@ -10,7 +10,7 @@ from tail_buffet_ros.control_design.synthesis import (
     design,
     static_controller,
 )
-from tail_buffet_ros.simulation.integrate import discretize_plant
+from tail_buffet_ros.control_design.sampled_loop import discretize_plant
 
 from control_helpers import first_order_plant
 

@@ -492,7 +492,7 @@ def test_where_stability_bounds_the_control_the_tuned_design_keeps_the_requireme
 
 
 def _sampled_loop(config, problem, tuned):
-    from tail_buffet_ros.simulation.integrate import (
+    from tail_buffet_ros.control_design.sampled_loop import (
         discrete_loop,
         discretize_controller,
         discretize_plant,

@@ -23,10 +23,9 @@ from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
     PlantStepper,
     VoltageLimiter,
-    discretize_controller,
-    discretize_plant,
     white_noise,
 )
+from tail_buffet_ros.control_design.sampled_loop import discretize_controller, discretize_plant
 
 from control_helpers import RHO
 
@@ -158,7 +157,7 @@ def test_discrete_designs_are_optimal_for_their_sampled_loop(problem, name, dela
     discrete Lyapunov equation of the assembled loop (not by the Riccati equations of the
     design): a filter of the wrong timing (predictor for filter, the delay ignored) fails."""
     from tail_buffet_ros.control_design.synthesis import Sampling
-    from tail_buffet_ros.simulation.integrate import SampledEvaluation
+    from tail_buffet_ros.control_design.sampled_loop import SampledEvaluation
 
     p, dt, noise, rho = problem.plant, 1 / 500, 1e-7, 3e-11
     evaluate = SampledEvaluation(dt, delay, noise)

@@ -9,13 +9,9 @@ import pytest
 from tail_buffet_ros.control_design.performance import close_loop, statistics
 from tail_buffet_ros.control_design.synthesis import design
 from tail_buffet_ros.control_design.tuning import tune
-from tail_buffet_ros.simulation.discretize import noise_covariance, noise_factor
-from tail_buffet_ros.simulation.integrate import (
-    discretize_controller,
-    discretize_plant,
-    simulate,
-    white_noise,
-)
+from tail_buffet_ros.control_design.discretize import noise_covariance, noise_factor
+from tail_buffet_ros.simulation.integrate import simulate, white_noise
+from tail_buffet_ros.control_design.sampled_loop import discretize_controller, discretize_plant
 
 from conftest import coarse_aero_config
 from control_helpers import rms_and_error
@@ -94,7 +90,7 @@ def test_designs_are_judged_on_the_sampled_loop_that_runs(problem, name):
     reduction hold in a long sample-by-sample run of that loop (the steppers of the nodes),
     an independent route to the discrete Lyapunov figures the tuning used."""
     from tail_buffet_ros.control_design.synthesis import Sampling
-    from tail_buffet_ros.simulation.integrate import SampledEvaluation
+    from tail_buffet_ros.control_design.sampled_loop import SampledEvaluation
 
     p, dt, noise = problem.plant, 1 / 250, 1e-7
     evaluate = SampledEvaluation(dt, 1, noise)

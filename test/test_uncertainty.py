@@ -100,7 +100,7 @@ def test_model_derivatives_are_the_finite_difference_of_the_sampled_plant(proble
     """d[Phi, Gamma]/ds by the block exponential against a central difference of the ZOH of
     A + s dA (the stiffness direction)."""
     from tail_buffet_ros.control_design.synthesis import _model_derivatives
-    from tail_buffet_ros.simulation.discretize import zoh
+    from tail_buffet_ros.control_design.discretize import zoh
 
     dA = un.parameter_directions(problem.aero, problem.buffet, problem.plant)["stiffness_scale"]
     plant, dt, h = problem.plant, 1e-3, 1e-5

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..io import cache
 from ..config.tail import TailConfig
-from ..io.resources import check_aero_memory
+from .memory import check_aero_memory
 from ..structure.modal import ModalModel, Structure
 from . import checks
 from .aeroelastic import AeroelasticSystem, aeroelastic_state_space

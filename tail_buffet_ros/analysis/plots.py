@@ -271,7 +271,7 @@ def plot_tradeoff(
 def plot_margins(path: Path, curves, required_db: float, mode_hz: np.ndarray, name: str) -> Path:
     """The sampled loop's input sensitivity sigma_max(S_i) and complementary sensitivity
     sigma_max(T_i) over frequency, and the simultaneous disk size alpha(f) with its least value
-    (the disk margin) and the requirement marked (``simulation.margins.SensitivityCurves``)."""
+    (the disk margin) and the requirement marked (``control_design.margins.SensitivityCurves``)."""
     plt = _pyplot()
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(7.5, 6.2), sharex=True)
     f = curves.freq_hz
@@ -282,7 +282,7 @@ def plot_margins(path: Path, curves, required_db: float, mode_hz: np.ndarray, na
     ax.set_title(f"{name}: sampled loop broken at the actuators", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    from ..simulation.margins import DiskMargin, margin_alpha
+    from ..control_design.margins import DiskMargin, margin_alpha
 
     i = int(np.argmin(curves.alpha))
     least = DiskMargin(float(curves.alpha[i]), float(f[i]))

@@ -92,7 +92,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     from ..aero.aeroelastic import cached_pk_solution, cached_stability_sweep, divergence_speed
     from ..aero.gaf import fin_grid, lift_curve_slope, shared_table_inputs
     from ..aero.model import build_aero_model, cached_fit
-    from ..io.resources import check_aero_memory
+    from ..aero.memory import check_aero_memory
     from ..structure.modal import Structure
 
     cfg: TailConfig = args.tail

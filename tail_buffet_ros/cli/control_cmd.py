@@ -227,7 +227,7 @@ def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tune
 
     from ..analysis.plots import plot_margins
     from ..control_design.tail_design import design_margins
-    from ..simulation.margins import frequency_grid
+    from ..control_design.margins import frequency_grid
 
     margins = design_margins(cfg)
     f = frequency_grid(margins.dt, n=800)
@@ -311,7 +311,7 @@ def run_simulate(args: argparse.Namespace) -> dict[str, Any]:
 def _simulation_plots(out: Path, problem, c: LoopComparison) -> list[Path]:
     import numpy as np
 
-    from ..simulation.integrate import displacement_psd
+    from ..control_design.sampled_loop import displacement_psd
     from ..analysis.plots import plot_displacement, plot_psd_open_closed, plot_voltages
 
     results, loops, dt, settle = c.runs, c.loops, c.dt, c.settle_samples

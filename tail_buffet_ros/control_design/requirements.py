@@ -1,7 +1,7 @@
 """Whether a design would pass a flight-control review: margins on the sampled loop and stability
 over the tail's uncertainty set (``control.requirements``, ``uncertainty``).
 
-Checked on the loop that runs (``simulation.rate_hz``, ``delay_samples``; ``simulation.margins``):
+Checked on the loop that runs (``simulation.rate_hz``, ``delay_samples``; ``margins``):
 
 - common-mode gain margins, both ways, >= ``gain_margin_db``;
 - the simultaneous input disk margin >= ``disk_margin_db`` and the loop-at-a-time ones >=
@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from ..config.tail import TailConfig
-from ..simulation.margins import SampledMargins, gain_db
+from .margins import SampledMargins, gain_db
 from .plant import Plant
 from .synthesis import Controller
 from .uncertainty import ModelError, corners, perturbed_plant

@@ -53,7 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ..simulation.discretize import plant_dynamics
+from .discretize import plant_dynamics
 from .plant import Plant
 from ..controllers import controller_kind
 

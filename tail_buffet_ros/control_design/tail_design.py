@@ -19,8 +19,8 @@ from ..metrics import reduction
 from ..parallel import in_background
 from ..config.tail import TailConfig, section_hash
 from ..quality import warn
-from ..simulation.integrate import SampledEvaluation
-from ..simulation.margins import SampledMargins, gain_db
+from .sampled_loop import SampledEvaluation
+from .margins import SampledMargins, gain_db
 from ..structure.fe_model import FE_SCHEMA
 from ..structure.modal import Structure
 from .performance import close_loop, delay_margin, statistics
@@ -251,7 +251,7 @@ def loop_eigenvalues(config: TailConfig, plant: Plant, controller: Controller) -
     those of its sampled loop mapped by s = ln(z) / dt."""
     if controller.dt is None:
         return close_loop(plant, controller).eigenvalues
-    from ..simulation.integrate import discrete_loop, discretize_controller, discretize_plant
+    from .sampled_loop import discrete_loop, discretize_controller, discretize_plant
 
     dt, delay = controller.dt, config.simulation.delay_samples
     loop = discrete_loop(
@@ -264,7 +264,7 @@ def loop_eigenvalues(config: TailConfig, plant: Plant, controller: Controller) -
 def loop_margins(config: TailConfig, problem: ControlProblem, tuned: Tuned) -> dict[str, object]:
     """Closed-loop stability, the largest real part, the delay margin of a design (a
     discrete-time design has its loop's delay built in: no margin computed, None), and the
-    sampled loop's margins (``simulation.margins``): common-mode gain margins in dB, upper
+    sampled loop's margins (``margins``): common-mode gain margins in dB, upper
     (None: unstable; inf: beyond 40 dB) and lower (None: none, stable down to zero
     effectiveness), and the disk margins at the plant input and the sensor output
     (None: unstable)."""

@@ -16,7 +16,7 @@ kept only where it beats the shared weight.
 
 Every design is judged by ``evaluate`` (plant, controller) -> :class:`Statistics`: the continuous
 loop by default (:func:`continuous`); ``tail_design`` passes the sampled loop that runs, with its
-rate, delay and sensor noise (``simulation.integrate.SampledEvaluation``), so that the voltage
+rate, delay and sensor noise (``sampled_loop.SampledEvaluation``), so that the voltage
 limit and the reduction hold where the controller runs.
 """
 

@@ -16,14 +16,14 @@ from ..config.tail import TailConfig
 from ..metrics import first_mode_band, peak_reduction_pct, reduction
 from ..quality import warn
 from .windowed import FastResult, WindowedLoop
-from .integrate import (
+from .integrate import white_noise
+from ..control_design.sampled_loop import (
     DiscreteLoop,
     discrete_loop,
     discretize_controller,
     discretize_plant,
     displacement_psd,
     loop_statistics,
-    white_noise,
 )
 from .sampled_tail import actuator_rating
 

@@ -16,10 +16,10 @@ from ..control_design.tuning import Tuned
 from ..exceptions import ConfigError
 from ..controllers import OUTPUT_CONTROLLER_NAMES
 from ..config.tail import TailConfig
-from .integrate import (
+from .integrate import VoltageLimiter
+from ..control_design.sampled_loop import (
     DiscreteController,
     DiscretePlant,
-    VoltageLimiter,
     discretize_controller,
     discretize_plant,
 )

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .integrate import DiscreteLoop, VoltageLimiter
+from .integrate import VoltageLimiter
+from ..control_design.sampled_loop import DiscreteLoop
 
 
 #: Largest growth of ||Phi^i G|| over a window for which superposed corrections stay accurate.

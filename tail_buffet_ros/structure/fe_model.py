@@ -22,7 +22,7 @@ from scipy.sparse.linalg import LinearOperator, eigsh, splu
 from .. import __version__
 from ..io import cache
 from ..config.tail import TailConfig, section_hash
-from ..io.resources import check_fe_memory
+from .memory import check_fe_memory
 from ..parallel import forked
 from .mesh import patch_corners, polygon_area
 

@@ -130,7 +130,7 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     from ..control_design.tail_design import design_evaluation, design_margins
     from ..control_design.uncertainty import perturbed_plant
     from ..metrics import reduction
-    from ..simulation.margins import gain_db
+    from ..control_design.margins import gain_db
 
     models = _Models.of(config)
     buffet = models.buffet(error.airspeed)

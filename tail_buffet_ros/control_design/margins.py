@@ -1,6 +1,6 @@
 """Stability margins of the sampled loop that runs: common-mode gain margins and disk margins.
 
-The loop is the one of :func:`integrate.discrete_loop`: the plant sampled at dt (exact ZOH), the
+The loop is the one of :func:`sampled_loop.discrete_loop`: the plant sampled at dt (exact ZOH), the
 controller's ZOH equivalent (or its discrete design) and ``delay_samples`` of computation delay,
 V = K(z) y, y = G(z) z^-d V. Broken at the plant input (the nine actuators) its return ratio is
 L_i = -K G z^-d, at the sensor output L_o = -G z^-d K; S = (I + L)^-1.
@@ -29,7 +29,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .integrate import DiscreteController, DiscretePlant, discrete_loop, frequency_response
+from .sampled_loop import (
+    DiscreteController,
+    DiscretePlant,
+    discrete_loop,
+    discretize_controller,
+    discretize_plant,
+    frequency_response,
+)
 
 #: Gain margins are searched to this factor (40 dB) above 1 and its inverse below; beyond, inf.
 GAIN_MARGIN_MAX = 100.0
@@ -187,7 +194,7 @@ def frequency_grid(dt: float, n: int = 600, f_min: float = 0.02) -> np.ndarray:
 
 def _responses(dplant: DiscretePlant, dctrl: DiscreteController, delay: int, f: np.ndarray):
     """(G z^-d, K) at the frequencies ``f`` (Hz): (n_f, p, m) and (n_f, m, p)
-    (:func:`integrate.frequency_response`)."""
+    (:func:`sampled_loop.frequency_response`)."""
     z = np.exp(2j * np.pi * np.asarray(f, float) * dplant.dt)
     G = frequency_response(dplant.Phi, dplant.Gamma, dplant.C_meas, z)
     G = G * (z**-delay)[:, None, None]
@@ -324,7 +331,7 @@ def sensitivity_curves(
 
 class SampledMargins:
     """The margins of designs on the sampled loop at ``dt`` with ``delay_samples``, the plant and
-    the controller sampled as :class:`integrate.SampledEvaluation` samples them (the margins are
+    the controller sampled as :class:`sampled_loop.SampledEvaluation` samples them (the margins are
     those of the loop's dynamics: no sensor-noise register)."""
 
     def __init__(self, dt: float, delay_samples: int) -> None:
@@ -332,8 +339,6 @@ class SampledMargins:
 
     def sampled(self, plant, controller) -> tuple[DiscretePlant, DiscreteController]:
         """(plant, controller) sampled at ``dt``."""
-        from .integrate import discretize_controller, discretize_plant
-
         return (
             discretize_plant(plant, controller, self.dt),
             discretize_controller(controller, self.dt),

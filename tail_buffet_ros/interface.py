@@ -69,8 +69,13 @@ RECORDED = tuple(t.name for t in TOPICS if t.recorded)
 #: The controller's switch (``std_srvs/srv/SetBool``), relative like the topics.
 CONTROL_ENABLE = "control_enable"
 
-#: Node names (the plant's diagnostics are what the analysis reads).
+#: Node names (the plant's diagnostics are what the analysis reads); each is also the node's
+#: console script and module (``tail_buffet_ros.nodes.<name>``).
 PLANT_NODE, CONTROLLER_NODE, RECORDER_NODE = "plant_node", "controller_node", "recorder_node"
+FOXGLOVE_NODE = "foxglove_node"
+NODES = (PLANT_NODE, CONTROLLER_NODE, RECORDER_NODE, FOXGLOVE_NODE)
+#: The node ``tail-buffet sil`` switches control through (its ``control_callers``).
+SUPERVISOR_NODE = "sil_supervisor"
 
 
 #: Suffixes of the monitor channels: ``<point>.z`` (m), ``<patch>.V`` (V).

@@ -540,7 +540,7 @@ def analyze(rec: Recording, settle_s: float, switch_s: float | None = None) -> A
         "duplicate_commands": cmd["duplicates"],
         "watchdog_commands": cmd["watchdog"],
         "unmatched_commands": cmd["unmatched"],
-        **plant_fractions(rec.diagnostics.get("plant_node", {})),
+        **plant_fractions(rec.diagnostics.get(PLANT_NODE, {})),
         "messages": dict(sorted(rec.messages.items())),
         "skipped_messages": int(sum(rec.skipped.values())),
         "diagnostics": rec.diagnostics,

@@ -15,10 +15,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: Voltage of the static checks, as in Fig. 5 of [1].
-STATIC_VOLTAGE = 600.0
-
-
 def planform_outline(config: TailConfig) -> np.ndarray:
     """Corners of the trapezoidal planform (4 x 2, m), counter-clockwise from the root LE."""
     import numpy as np
@@ -34,15 +30,13 @@ def planform_outline(config: TailConfig) -> np.ndarray:
     )
 
 
-def static_patterns(n_patches: int) -> dict[str, np.ndarray]:
-    """Voltage patterns of the static check: all +600 V and all -600 V (Fig. 5 of [1])."""
+def static_patterns(rating: float, n_patches: int) -> dict[str, np.ndarray]:
+    """Voltage patterns of the static check: every patch at + and - the actuators' rating
+    (``control.voltage_limit``; 600 V, as in Fig. 5 of [1])."""
     import numpy as np
 
     ones = np.ones(n_patches)
-    return {
-        f"all +{STATIC_VOLTAGE:.0f} V": STATIC_VOLTAGE * ones,
-        f"all -{STATIC_VOLTAGE:.0f} V": -STATIC_VOLTAGE * ones,
-    }
+    return {f"all +{rating:.0f} V": rating * ones, f"all -{rating:.0f} V": -rating * ones}
 
 
 def export_modal_model(path: Path, modal: ModalModel, structure: Structure) -> Path:
@@ -105,7 +99,7 @@ def write_plots(out: Path, structure: Structure, modal: ModalModel) -> list[Path
             "w (mass-normalised)",
         )
     ]
-    patterns = static_patterns(len(cfg.patches))
+    patterns = static_patterns(cfg.control.voltage_limit, len(cfg.patches))
     fields = np.column_stack([structure.static_deflection(v)[mid] for v in patterns.values()])
     tip = np.array([[cfg.monitor.x, cfg.monitor.y]])
     titles = [
@@ -151,7 +145,7 @@ def run_model(args: argparse.Namespace) -> dict[str, Any]:
             round(f, 4) for f in fe.freq_open_hz[: modal.n_modes].tolist()
         ],
         "static_tip_deflection_per_volt_m": per_volt,
-        "static_tip_deflection_at_600V_m": per_volt * STATIC_VOLTAGE,
+        "static_tip_deflection_at_rating_m": per_volt * cfg.control.voltage_limit,
         "capacitance_blocked_nF": [round(c * 1e9, 3) for c in fe.capacitance_blocked.tolist()],
         "rayleigh_a_b": list(modal.rayleigh),
     }

@@ -273,7 +273,10 @@ def _plan(args: argparse.Namespace, controller: str):
         lock_memory=args.lock_memory,
         freeze_gc=args.freeze_gc,
         tick_spin_s=1e-6 * args.tick_spin_us,
-        cpus={"plant_node": args.plant_cpus, "controller_node": args.controller_cpus},
+        cpus={
+            interface.PLANT_NODE: args.plant_cpus,
+            interface.CONTROLLER_NODE: args.controller_cpus,
+        },
         namespace=args.namespace,
         foxglove_port=args.foxglove,
         tails=args.tails,

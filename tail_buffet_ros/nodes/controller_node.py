@@ -692,7 +692,7 @@ class ControllerNode(LifecycleNode):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``controller_node``."""
-    return runtime.run("controller_node", ControllerNode, args)
+    return runtime.run(interface.CONTROLLER_NODE, ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -40,11 +40,11 @@ VIEW_QOS = QoSProfile(
 LATENCY_TOPIC = "loop_latency"
 #: (diagnostics key of a node, field of the latency channel): seconds there, ms here.
 LATENCY_FIELDS = {
-    ("plant_node", "round_trip_p50_s"): "round_trip_p50_ms",
-    ("plant_node", "round_trip_p99_s"): "round_trip_p99_ms",
-    ("plant_node", "round_trip_max_s"): "round_trip_max_ms",
-    ("controller_node", "compute_p50_s"): "compute_p50_ms",
-    ("controller_node", "compute_p99_s"): "compute_p99_ms",
+    (interface.PLANT_NODE, "round_trip_p50_s"): "round_trip_p50_ms",
+    (interface.PLANT_NODE, "round_trip_p99_s"): "round_trip_p99_ms",
+    (interface.PLANT_NODE, "round_trip_max_s"): "round_trip_max_ms",
+    (interface.CONTROLLER_NODE, "compute_p50_s"): "compute_p50_ms",
+    (interface.CONTROLLER_NODE, "compute_p99_s"): "compute_p99_ms",
 }
 LATENCY_SCHEMA = {
     "type": "object",
@@ -58,7 +58,7 @@ class FoxgloveNode(Node):
     def __init__(self) -> None:
         import foxglove
 
-        super().__init__("foxglove_node", namespace=interface.NAMESPACE)
+        super().__init__(interface.FOXGLOVE_NODE, namespace=interface.NAMESPACE)
         self.done = Future()  # never completes: serves until stopped
         p = self.params = declare(self, FoxgloveParameters)
         for ns in p.namespaces:
@@ -169,7 +169,7 @@ class FoxgloveNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``foxglove_node``."""
-    return runtime.run("foxglove_node", FoxgloveNode, args)
+    return runtime.run(interface.FOXGLOVE_NODE, FoxgloveNode, args)
 
 
 if __name__ == "__main__":

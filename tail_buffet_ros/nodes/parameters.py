@@ -9,7 +9,7 @@ exits with that message instead of running with it. ``config/nodes.yaml`` docume
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 from .. import interface
 from ..exceptions import ConfigError
@@ -79,6 +79,11 @@ class LoopParameters:
 @dataclasses.dataclass(frozen=True)
 class PlantParameters(LoopParameters):
     """Parameters of ``plant_node``."""
+
+    #: What the node is (its ``--help``).
+    SUMMARY: ClassVar[str] = (
+        "the sampled aeroelastic and buffet plant: publishes the sensor velocities"
+    )
 
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
     mode: str = param(
@@ -151,6 +156,9 @@ class PlantParameters(LoopParameters):
 class ControllerParameters(LoopParameters):
     """Parameters of ``controller_node``."""
 
+    #: What the node is (its ``--help``).
+    SUMMARY: ClassVar[str] = "the tuned output controller: answers each sample with piezo voltages"
+
     tail_config: str = param(DEFAULT_TAIL, "tail YAML path, or 'default' (packaged)")
     controller: str = param(
         "config",
@@ -212,6 +220,9 @@ class ControllerParameters(LoopParameters):
 class RecorderParameters:
     """Parameters of ``recorder_node``."""
 
+    #: What the node is (its ``--help``).
+    SUMMARY: ClassVar[str] = "records every suite topic to MCAP (or a rosbag2 folder)"
+
     output: str = param(
         "tail_buffet.mcap", "MCAP file; with bag_directory: the bag folder to create"
     )
@@ -247,6 +258,9 @@ class RecorderParameters:
 @dataclasses.dataclass(frozen=True)
 class FoxgloveParameters:
     """Parameters of ``foxglove_node``."""
+
+    #: What the node is (its ``--help``).
+    SUMMARY: ClassVar[str] = "the suite's topics, live, over the Foxglove WebSocket protocol"
 
     port: int = param(
         8765, "TCP port of the Foxglove WebSocket server; 0: any free one (logged)", lo=0, hi=65535
@@ -318,10 +332,10 @@ def validated(cls: type, values: dict[str, Any], node_name: str) -> Any:
 
 
 NODES = {
-    "plant_node": PlantParameters,
-    "controller_node": ControllerParameters,
-    "recorder_node": RecorderParameters,
-    "foxglove_node": FoxgloveParameters,
+    interface.PLANT_NODE: PlantParameters,
+    interface.CONTROLLER_NODE: ControllerParameters,
+    interface.RECORDER_NODE: RecorderParameters,
+    interface.FOXGLOVE_NODE: FoxgloveParameters,
 }
 HEADER = """\
 # Parameters of the tail_buffet_ros nodes, with their defaults and allowed ranges.
@@ -356,15 +370,6 @@ def nodes_yaml() -> str:
     return "\n".join(lines)
 
 
-#: What each node is, for its ``--help``.
-NODE_SUMMARIES = {
-    "plant_node": "the sampled aeroelastic and buffet plant: publishes the sensor velocities",
-    "controller_node": "the tuned output controller: answers each sample with piezo voltages",
-    "recorder_node": "records every suite topic to MCAP (or a rosbag2 folder)",
-    "foxglove_node": "the suite's topics, live, over the Foxglove WebSocket protocol",
-}
-
-
 def wants_help(argv: list[str]) -> bool:
     """Whether the node's own arguments (before ``--ros-args``) ask for ``-h``/``--help``."""
     own = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
@@ -378,7 +383,7 @@ def node_help(node: str) -> str:
         f"usage: {node} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] "
         "[-r FROM:=TO ...]]",
         "",
-        f"{node}: {NODE_SUMMARIES[node]}.",
+        f"{node}: {NODES[node].SUMMARY}.",
         "",
         "parameters (set with -p NAME:=VALUE; default, then what it is and its range):",
     ]

@@ -352,7 +352,7 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``plant_node``."""
-    return runtime.run("plant_node", PlantNode, args)
+    return runtime.run(interface.PLANT_NODE, PlantNode, args)
 
 
 if __name__ == "__main__":

@@ -44,8 +44,7 @@ from . import runtime  # noqa: E402
 
 log = logging.getLogger(__name__)
 
-NODES = ("recorder_node", "controller_node", "plant_node", "foxglove_node")
-SUPERVISOR = "/sil_supervisor"
+SUPERVISOR = f"/{interface.SUPERVISOR_NODE}"
 STOP_WAIT_S = 20.0
 
 
@@ -139,23 +138,23 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
         live += ["-r", "__ns:=/", "-p", f"namespaces:=[{','.join(f.namespace for f in fins)}]"]
     else:
         live += ["-r", f"__ns:={plan.namespace}"]
-    out = {"foxglove_node": live, "recorder_node": recorder}
+    out = {interface.FOXGLOVE_NODE: live, interface.RECORDER_NODE: recorder}
     for fin in fins:
         ns = ["-r", f"__ns:={fin.namespace}"]
-        out[fin.key("controller_node")] = (
+        out[fin.key(interface.CONTROLLER_NODE)] = (
             ns
             + common
-            + cpus("controller_node")
+            + cpus(interface.CONTROLLER_NODE)
             + ["-p", f"controller:={plan.controller}", "-p", f"enabled:={plan.open_loop_s == 0}"]
             + ["-p", f"control_callers:=[{SUPERVISOR}]", "-p", "autostart:=false"]
             # Lockstep switches at a sample (deterministic); realtime through the service.
             + (["-p", f"enable_at_s:={plan.open_loop_s}"] if plan.mode == "lockstep" else [])
         )
-        out[fin.key("plant_node")] = (
+        out[fin.key(interface.PLANT_NODE)] = (
             ns
             + fin.clock_remap
             + common
-            + cpus("plant_node")
+            + cpus(interface.PLANT_NODE)
             + ["-p", f"tick_spin_s:={plan.tick_spin_s}", "-p", f"mode:={plan.mode}"]
             + ["-p", f"seed:={plan.seed}", "-p", f"duration_s:={plan.duration_s}"]
             + ["-p", "wait_for_controller:=true", "-p", "wait_for_recorder:=true"]
@@ -167,7 +166,7 @@ def node_arguments(plan: SilPlan) -> dict[str, list[str]]:
 
 class _Supervisor(Node):
     def __init__(self, fins: list[Fin]) -> None:
-        super().__init__(SUPERVISOR.lstrip("/"))
+        super().__init__(interface.SUPERVISOR_NODE)
         self.sim_time = -1.0
         # Depth 1, best effort, taken by polling: only the latest time matters, and 1 kHz of
         # executor wake-ups would take CPU time from the nodes (two cores).
@@ -210,7 +209,7 @@ class _Supervisor(Node):
 
 def _start(key: str, args: list[str], logs: Path, env: dict) -> subprocess.Popen:
     """Start the node of process ``key`` (``left_plant_node``: ``plant_node``)."""
-    node = next(n for n in NODES if key == n or key.endswith(f"_{n}"))
+    node = next(n for n in interface.NODES if key == n or key.endswith(f"_{n}"))
     cmd = [sys.executable, "-m", f"tail_buffet_ros.nodes.{node}", "--ros-args", *args]
     with open(logs / f"{key}.log", "w") as logfile:  # the child keeps its own descriptor
         return subprocess.Popen(cmd, stdout=logfile, stderr=subprocess.STDOUT, env=env)
@@ -227,7 +226,7 @@ RECORDER_ERROR = "recorder_node: error: "
 def _failed(sup: _Supervisor, logs: Path, name: str, code: int, ended: str = "exited") -> SilError:
     """The error of a node that ended with ``code``: a recorder's own error line (its write
     failure, one line) when it gave one, else the exit code and the end of the log."""
-    if name == "recorder_node":
+    if name == interface.RECORDER_NODE:
         try:
             lines = (logs / f"{name}.log").read_text(errors="replace").splitlines()
         except OSError:
@@ -274,20 +273,24 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
     switched_at = None
     try:
         arguments = node_arguments(plan)
-        procs["recorder_node"] = _start("recorder_node", arguments["recorder_node"], logs, env)
+        procs[interface.RECORDER_NODE] = _start(
+            interface.RECORDER_NODE, arguments[interface.RECORDER_NODE], logs, env
+        )
         if plan.foxglove_port is not None:  # first: it has the longest to discover the others
-            procs["foxglove_node"] = _start("foxglove_node", arguments["foxglove_node"], logs, env)
+            procs[interface.FOXGLOVE_NODE] = _start(
+                interface.FOXGLOVE_NODE, arguments[interface.FOXGLOVE_NODE], logs, env
+            )
         for fin in fins:
-            key = fin.key("controller_node")
+            key = fin.key(interface.CONTROLLER_NODE)
             procs[key] = _start(key, arguments[key], logs, env)
         for fin in fins:
             for transition in ("configure", "activate"):
                 _transition(sup, executor, fin, transition, procs, logs)
         if plan.foxglove_port is not None:
-            _await_live_view(procs["foxglove_node"], logs, start + wall_limit_s)
+            _await_live_view(procs[interface.FOXGLOVE_NODE], logs, start + wall_limit_s)
         _await_recorder_on_commands(sup, fins, procs, logs, start + wall_limit_s)
         for fin in fins:
-            key = fin.key("plant_node")
+            key = fin.key(interface.PLANT_NODE)
             procs[key] = _start(key, arguments[key], logs, env)
         log.info(
             "sil: %s run%s, %g s open + %g s closed loop, ROS_DOMAIN_ID %s; logs in %s",
@@ -300,26 +303,31 @@ def run_sil(plan: SilPlan, wall_limit_s: float) -> dict[str, object]:
         )
         switched_at = _follow(plan, sup, executor, procs, logs, start, wall_limit_s)
         for fin in fins:
-            key = fin.key("plant_node")
+            key = fin.key(interface.PLANT_NODE)
             if procs[key].returncode != 0:
                 raise SilError(
                     f"{key} exited with code {procs[key].returncode}:\n{_tail(logs, key)}"
                 )
     finally:
         codes = {}
-        if "recorder_node" in procs:
-            codes["recorder_node"] = _stop(procs["recorder_node"])
+        if interface.RECORDER_NODE in procs:
+            codes[interface.RECORDER_NODE] = _stop(procs[interface.RECORDER_NODE])
         for fin in fins:
-            if fin.key("controller_node") in procs:
-                codes[fin.key("controller_node")] = _stop_controller(
+            if fin.key(interface.CONTROLLER_NODE) in procs:
+                codes[fin.key(interface.CONTROLLER_NODE)] = _stop_controller(
                     sup, executor, fin, procs, logs
                 )
-        for key in [f.key("plant_node") for f in fins] + ["foxglove_node"]:
+        for key in [f.key(interface.PLANT_NODE) for f in fins] + [interface.FOXGLOVE_NODE]:
             if key in procs:
                 codes[key] = _stop(procs[key])
         failure = None
-        if codes.get("recorder_node") not in (0, None):  # e.g. its file could not be finalised
-            failure = _failed(sup, logs, "recorder_node", codes["recorder_node"], "ended")
+        if codes.get(interface.RECORDER_NODE) not in (
+            0,
+            None,
+        ):  # e.g. its file could not be finalised
+            failure = _failed(
+                sup, logs, interface.RECORDER_NODE, codes[interface.RECORDER_NODE], "ended"
+            )
         # Before the context goes: its garbage collection after rclpy's shutdown printed a
         # traceback (InvalidHandle in Executor.__del__) on the way out.
         executor.shutdown()
@@ -344,8 +352,8 @@ def _follow(
     switch request (None: none made)."""
     switched_at, next_report = None, 0.0
     fins = plan.fins
-    plants = [procs[f.key("plant_node")] for f in fins]
-    others = ["recorder_node", *(f.key("controller_node") for f in fins)]
+    plants = [procs[f.key(interface.PLANT_NODE)] for f in fins]
+    others = [interface.RECORDER_NODE, *(f.key(interface.CONTROLLER_NODE) for f in fins)]
     while any(p.poll() is None for p in plants):
         time.sleep(0.05)
         runtime.drain(sup.clock_sub)
@@ -414,7 +422,7 @@ TRANSITION_WAIT_S = 60.0
 def _transition(sup: _Supervisor, executor, fin: Fin, label: str, procs: dict, logs: Path) -> None:
     """Ask ``fin``'s controller for lifecycle transition ``label``; SilError if it is refused,
     it takes too long or the controller ends."""
-    key, client = fin.key("controller_node"), sup.lifecycle[fin.name]
+    key, client = fin.key(interface.CONTROLLER_NODE), sup.lifecycle[fin.name]
     proc = procs[key]
     deadline = time.monotonic() + TRANSITION_WAIT_S
     while not client.wait_for_service(timeout_sec=0.1):
@@ -436,7 +444,7 @@ def _transition(sup: _Supervisor, executor, fin: Fin, label: str, procs: dict, l
 def _stop_controller(sup: _Supervisor, executor, fin: Fin, procs: dict, logs: Path) -> int:
     """Deactivate (zero voltages) and shut ``fin``'s controller down: it exits by itself;
     SIGINT (then SIGKILL) where it does not."""
-    proc = procs[fin.key("controller_node")]
+    proc = procs[fin.key(interface.CONTROLLER_NODE)]
     if proc.poll() is None:
         try:
             for label in ("deactivate", "shutdown"):
@@ -445,7 +453,7 @@ def _stop_controller(sup: _Supervisor, executor, fin: Fin, procs: dict, logs: Pa
         except (SilError, subprocess.TimeoutExpired) as err:
             log.warning(
                 "sil: %s did not shut down by its lifecycle (%s)",
-                fin.key("controller_node"),
+                fin.key(interface.CONTROLLER_NODE),
                 str(err).splitlines()[0],
             )
     return _stop(proc)

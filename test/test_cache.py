@@ -259,3 +259,65 @@ def test_pod_is_cached_and_rebuilt_for_another_spectrum_or_fraction(folder, monk
     )
     assert pod_module.cached_pod(spectrum, 0.99).n_modes >= first.n_modes
     assert len(calls) == 1 + 1 + 2  # the fresh one above, then two rebuilds
+
+
+# -- one key recipe: a new version of a kind changes every key below it ----------------------
+#: What each computed stage is computed from, read off the pipeline (not off cache.KINDS): the
+#: design from the FE solution, the DLM, the mode shapes at the panels, the GAF table, its fit,
+#: the POD and its filters; a study point from all of it and the flutter solutions.
+DESIGN_UPSTREAM = {"structure", "points", "aic", "aic-steady", "gaf", "rfa", "pod", "buffet"}
+
+
+def _stage_keys(cfg, problem) -> dict[str, str]:
+    """The keys the real key functions give for ``problem`` of ``cfg``."""
+    from tail_buffet_ros.buffet.model import buffet_cache_key
+    from tail_buffet_ros.buffet.pod import pod_key
+    from tail_buffet_ros.control_design.tail_design import design_key
+    from tail_buffet_ros.structure.fe_model import fe_cache_key
+
+    b, spectrum = cfg.buffet, problem.buffet.spectrum
+    return {
+        "structure": fe_cache_key(cfg),
+        "pod": pod_key(spectrum, b.energy_fraction),
+        "buffet": buffet_cache_key(spectrum, b.energy_fraction, b.filter_order),
+        "design": design_key(cfg, problem, "dlqg"),
+    }
+
+
+@pytest.mark.parametrize("bumped", sorted(cache.KINDS))
+def test_a_new_version_of_a_stage_changes_the_keys_computed_from_it(
+    bumped, coarse_problem, monkeypatch
+):
+    """A new version of any kind changes its own key and the key of every stage computed from
+    it, and no other: the design's key held a hand-kept list of four schemas, and the buffet
+    filters' key none of the POD's (a new POD reused the old filters)."""
+    cfg = coarse_problem.aero.config
+    before = _stage_keys(cfg, coarse_problem)
+    k = cache.KINDS[bumped]
+    monkeypatch.setitem(cache.KINDS, bumped, cache.Kind(k.version + "-new", k.upstream))
+    after = _stage_keys(cfg, coarse_problem)
+    expected = {
+        "structure": {"structure"},
+        "pod": {"pod"},
+        "buffet": {"pod", "buffet"},
+        "design": DESIGN_UPSTREAM | {"design"},
+    }
+    changed = {stage for stage in before if before[stage] != after[stage]}
+    assert changed == {stage for stage, up in expected.items() if bumped in up}
+
+
+def test_a_new_pod_refits_the_buffet_filters(folder, default_raw, monkeypatch):
+    """End to end: the filters are fitted again after a new POD version (before, their key held
+    neither the POD's version nor the package's, and the stale filters were loaded)."""
+    from tail_buffet_ros.buffet import model
+    from tail_buffet_ros.config.tail import parse_config
+
+    cfg = parse_config(default_raw)
+    calls = _counted(monkeypatch, model, "fit_filters")
+    model.build_buffet_model(cfg)
+    model.build_buffet_model(cfg)
+    assert len(calls) == 1  # cached
+    k = cache.KINDS["pod"]
+    monkeypatch.setitem(cache.KINDS, "pod", cache.Kind(k.version + "-new", k.upstream))
+    model.build_buffet_model(cfg)
+    assert len(calls) == 2

@@ -11,7 +11,7 @@ from tail_buffet_ros.config.tail import (
     default_config_path,
     load_config,
     parse_config,
-    section_hash,
+    sections_text,
 )
 
 from conftest import raw_with
@@ -179,13 +179,14 @@ def test_unreadable_and_malformed_files(tmp_path):
         load_config(empty)
 
 
-def test_section_hash_tracks_only_named_sections(default_raw):
+def test_sections_text_tracks_only_named_sections(default_raw):
     base = parse_config(default_raw)
     damped = parse_config(_set(default_raw, "damping.ratios", [0.03, 0.03]))
     thicker = parse_config(_set(default_raw, "geometry.thickness", 0.004))
     sections = ("geometry", "material", "mesh", "piezo", "patches")
-    assert section_hash(base, sections) == section_hash(damped, sections)
-    assert section_hash(base, sections) != section_hash(thicker, sections)
+    assert sections_text(base, sections) == sections_text(damped, sections)
+    assert sections_text(base, sections) != sections_text(thicker, sections)
+    assert sections_text(base) != sections_text(damped)  # all of them by default
 
 
 @pytest.mark.parametrize(

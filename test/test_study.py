@@ -505,21 +505,21 @@ def _sampled_loop(config, problem, tuned):
     )
 
 
-def test_a_new_model_or_design_schema_recomputes_the_points(study_config, monkeypatch):
-    """A point's cache key holds the schemas of the models and designs it is built from: after
+def test_a_new_model_or_design_version_recomputes_the_points(study_config, monkeypatch):
+    """A point's cache key holds the lineage of the models and designs it is built from: after
     a new buffet fit the envelope study reloaded its rows of the old one."""
-    import tail_buffet_ros.control_design.tail_design as tail_design
+    from tail_buffet_ros.io import cache
     from tail_buffet_ros.study.run import StudyInputs, point_key
 
     study = parse_study_spec(_spec(axes={"airspeed": {"values": [45.0]}}))
     inputs = StudyInputs(study_config, None, None)
     key = point_key(inputs, study, {"airspeed": 45.0})
     assert point_key(inputs, study, {"airspeed": 45.0}) == key
-    monkeypatch.setattr(tail_design, "UPSTREAM_SCHEMAS", tail_design.UPSTREAM_SCHEMAS + "|x")
-    assert point_key(inputs, study, {"airspeed": 45.0}) != key
-    monkeypatch.undo()
-    monkeypatch.setattr(tail_design, "DESIGN_SCHEMA", "design-x")
-    assert point_key(inputs, study, {"airspeed": 45.0}) != key
+    for kind in ("buffet", "design", "structure", "pk"):
+        with monkeypatch.context() as m:
+            k = cache.KINDS[kind]
+            m.setitem(cache.KINDS, kind, cache.Kind(k.version + "-new", k.upstream))
+            assert point_key(inputs, study, {"airspeed": 45.0}) != key, kind
 
 
 def test_clearance_on_two_workers_is_the_serial_one_and_a_studys_point(study_config):

@@ -18,14 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import __version__
 from ..io import cache
 from ..structure.modal import ModalModel
 from .gaf import GAFTable
 from .rfa import RationalApproximation
 
 #: Bump when the sweep or the p-k method changes, so their cached results are not reused.
-FLUTTER_SCHEMA = "flutter-1"
 
 
 @dataclass(frozen=True)
@@ -188,11 +186,11 @@ def stability_sweep(
     )
 
 
-def _flutter_code() -> str:
-    """What besides the arguments defines a sweep or p-k result: this code and its libraries."""
+def _libraries() -> str:
+    """What besides the arguments and the code defines a sweep or p-k result: its libraries."""
     import scipy  # its top level only (the version), not a subpackage
 
-    return f"{FLUTTER_SCHEMA}|{__version__}|numpy{np.__version__}|scipy{scipy.__version__}"
+    return f"numpy{np.__version__}|scipy{scipy.__version__}"
 
 
 def _modal_arrays(modal: ModalModel) -> tuple[np.ndarray, ...]:
@@ -211,7 +209,7 @@ def cached_stability_sweep(
     """:func:`stability_sweep`, cached under a digest of everything it reads."""
     fit = (rfa.A0, rfa.A1, rfa.A2, rfa.D, rfa.E, rfa.R)
     defining = (*_modal_arrays(modal), *fit, air_density, b_ref, speeds, tol)
-    key = cache.digest("sweep", _flutter_code(), *defining)
+    key = cache.key("sweep", _libraries(), *defining)
     return cache.cached(
         "sweep",
         key,
@@ -397,7 +395,7 @@ def cached_pk_solution(
     """:func:`pk_solution`, cached under a digest of everything it reads."""
     gafs = (table.k, table.Q, table.Q0, table.b_ref)
     defining = (*_modal_arrays(modal), *gafs, air_density, speeds, max_iter, tol)
-    key = cache.digest("pk", _flutter_code(), *defining)
+    key = cache.key("pk", _libraries(), *defining)
     return cache.cached(
         "pk",
         key,

@@ -22,13 +22,13 @@ unit of length or the size of the model.
 from __future__ import annotations
 
 import copy
-import hashlib
 import logging
 from importlib.metadata import version
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ..io import cache
 from .panels import PanelGrid
 
 log = logging.getLogger(__name__)
@@ -37,8 +37,6 @@ _saved = np.geterr()
 from panelaero import DLM, VLM  # noqa: E402  (its import switches numpy warnings off globally)
 
 np.seterr(**_saved)
-
-AIC_SCHEMA = "aic-2"  # 2: computed on the unit grid
 
 
 def unit_grid(grid: PanelGrid) -> tuple[dict, float]:
@@ -111,17 +109,18 @@ def _oscillatory_chunk(
     return np.array(out, dtype=complex)
 
 
-def aic_cache_key(grid: PanelGrid, mach: float, omega_over_u: np.ndarray) -> str:
-    """Hash of everything that defines the influence matrices."""
-    h = hashlib.sha256()
-    for arr in (
-        grid.corners,
-        np.array([grid.n_real, mach]),
+def aic_cache_key(
+    grid: PanelGrid, mach: float, omega_over_u: np.ndarray, kind: str = "aic"
+) -> str:
+    """The key of influence matrices (``kind``: "aic", or "aic-steady" at k = 0): the grid, the
+    Mach number, omega / U and the DLM library's version."""
+    return cache.key(
+        kind,
+        np.ascontiguousarray(grid.corners, dtype=float),
+        np.array([grid.n_real, mach], dtype=float),
         np.asarray(omega_over_u, dtype=float),
-    ):
-        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
-    h.update(f"{AIC_SCHEMA}|panelaero{version('panelaero')}|parabolic".encode())
-    return h.hexdigest()
+        f"panelaero{version('panelaero')}|parabolic",
+    )
 
 
 def pressure_influence(

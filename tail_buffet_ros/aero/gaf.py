@@ -25,8 +25,6 @@ from .panels import PanelGrid, planform_grid
 
 log = logging.getLogger(__name__)
 
-GAF_SCHEMA = "gaf-1"
-
 
 @dataclass(frozen=True)
 class GAFTable:
@@ -157,7 +155,7 @@ def steady_matrix(grid: PanelGrid, mach: float) -> np.ndarray:
     """Q_jj at k = 0 (:func:`~.dlm.steady_influence`, cached: the lift slope of a cached stage)."""
     return cache.cached(
         "aic-steady",
-        aic_cache_key(grid, mach, np.zeros(0)),
+        aic_cache_key(grid, mach, np.zeros(0), "aic-steady"),
         lambda: steady_influence(grid, mach),
         lambda Q: {"Q": Q},
         lambda a: a["Q"],
@@ -204,7 +202,7 @@ def gaf_table(config: TailConfig, structure: Structure, n_modes: int | None = No
     fe = structure.fe
     influence = influence_key(config, grid, k, b_ref)
     modes = (fe.mesh_p, fe.mesh_t, fe.uz_modes[:, :n])
-    key = cache.digest(GAF_SCHEMA, influence, *modes, k, np.array(b_ref))
+    key = cache.key("gaf", influence, *modes, k, np.array(b_ref))
     return cache.cached("gaf", key, build, GAFTable.to_arrays, GAFTable.from_arrays)
 
 

@@ -21,8 +21,6 @@ from .rfa import RationalApproximation, fit_rfa
 
 log = logging.getLogger(__name__)
 
-RFA_SCHEMA = "rfa-1"
-
 
 @dataclass(frozen=True)
 class AeroModel:
@@ -54,7 +52,7 @@ def cached_fit(table: GAFTable, method: str, n_lag: int, match_k0: bool) -> Rati
     """Fit (or load) the rational approximation of ``table``; keyed by the table itself and the
     fit's settings, all it depends on (not by the config: a study's airspeeds share one fit of
     one table, and a scaled stiffness, which moves k_max: auto, gets its own)."""
-    key = cache.digest(RFA_SCHEMA, method, str(n_lag), str(match_k0), *_table_arrays(table))
+    key = cache.key("rfa", method, str(n_lag), str(match_k0), *_table_arrays(table))
     return cache.cached(
         "rfa",
         key,

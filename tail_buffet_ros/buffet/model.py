@@ -7,26 +7,22 @@ spectrum is measured).
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..exceptions import DataFileError
 from ..io import cache
-from ..config.tail import TailConfig, section_hash
+from ..config.tail import TailConfig
 from ..quality import warn
 from .psd_file import check_rms_force, read_cross_spectrum
 from .filters import BuffetFilter, fit_filters, psd_error
-from .pod import PODModes, cached_pod
+from .pod import PODModes, cached_pod, pod_key
 from .spectra import CrossSpectrum, synthetic_cross_spectrum
 
 log = logging.getLogger(__name__)
 
-# 2: the analytic Jacobian (another local optimum); 3: no pole below the band
-FILTER_SCHEMA = "buffet-filter-3"
 #: The largest relative PSD error of the fitted filters that still stands for the target (the
 #: default tail's: 3.3 %; a spectrum with its energy at one frequency fitted to 100 %).
 PSD_ERROR_TOLERANCE = 0.25
@@ -43,6 +39,8 @@ class BuffetModel:
     modes: PODModes
     filters: BuffetFilter
     psd_rel_error: float
+    #: The filters' cache key (chained from the spectrum itself: what later stages chain).
+    key: str = ""
 
     @property
     def n_states(self) -> int:
@@ -121,14 +119,10 @@ def target_spectrum(config: TailConfig) -> CrossSpectrum:
     )
 
 
-def buffet_cache_key(config: TailConfig) -> str:
-    """Hash of what defines the filters: buffet section, geometry, flight condition, file bytes."""
-    salt = FILTER_SCHEMA
-    if config.buffet.source == "file":
-        salt += "|" + hashlib.sha256(Path(config.buffet.file).read_bytes()).hexdigest()
-    a = config.aero
-    salt += f"|V={a.airspeed!r}|rho={a.air_density!r}"
-    return section_hash(config, ("geometry", "buffet"), salt)
+def buffet_cache_key(spectrum: CrossSpectrum, energy_fraction: float, order: int) -> str:
+    """The key of the filters: fitted to the POD modes of ``spectrum`` (its key, so a new POD
+    refits them) at ``order``."""
+    return cache.key("buffet", pod_key(spectrum, energy_fraction), str(order))
 
 
 def _of_modes(filters: BuffetFilter, n_modes: int) -> BuffetFilter:
@@ -143,7 +137,7 @@ def build_buffet_model(config: TailConfig) -> BuffetModel:
     b = config.buffet
     spectrum = target_spectrum(config)
     modes = cached_pod(spectrum, b.energy_fraction)
-    key = buffet_cache_key(config)
+    key = buffet_cache_key(spectrum, b.energy_fraction, b.filter_order)
     filters = cache.cached(
         "buffet",
         key,
@@ -178,4 +172,6 @@ def build_buffet_model(config: TailConfig) -> BuffetModel:
         b.filter_order,
         100 * error,
     )
-    return BuffetModel(spectrum=spectrum, modes=modes, filters=filters, psd_rel_error=error)
+    return BuffetModel(
+        spectrum=spectrum, modes=modes, filters=filters, psd_rel_error=error, key=key
+    )

@@ -19,8 +19,6 @@ import numpy as np
 from ..io import cache
 from .spectra import CrossSpectrum
 
-POD_SCHEMA = "pod-1"
-
 
 @dataclass(frozen=True)
 class PODModes:
@@ -97,10 +95,15 @@ def pod(spectrum: CrossSpectrum, energy_fraction: float) -> PODModes:
     )
 
 
+def pod_key(spectrum: CrossSpectrum, energy_fraction: float) -> str:
+    """The key of the POD of ``spectrum`` keeping ``energy_fraction`` of its energy."""
+    return cache.key("pod", spectrum.omega, spectrum.S, energy_fraction)
+
+
 def cached_pod(spectrum: CrossSpectrum, energy_fraction: float) -> PODModes:
     """:func:`pod`, cached under a digest of the spectrum and the fraction (every later stage
     rebuilds the buffet model, and the tracking is most of a cached stage's buffet time)."""
-    key = cache.digest(POD_SCHEMA, spectrum.omega, spectrum.S, energy_fraction)
+    key = pod_key(spectrum, energy_fraction)
     return cache.cached(
         "pod",
         key,

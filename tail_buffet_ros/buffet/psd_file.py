@@ -218,6 +218,16 @@ def _real_array(path: Path, name: str, value: Any) -> np.ndarray:
     return arr.astype(float)
 
 
+def file_digest(path: str | Path) -> str:
+    """SHA-256 of a cross-PSD file's bytes (read bounded, as :func:`read_cross_spectrum` does):
+    what a cache key takes of a measured load, which no config section holds."""
+    import hashlib
+
+    path = Path(path)
+    limit = MAX_FILE_BYTES if path.suffix == ".npz" else MAX_CSV_BYTES
+    return hashlib.sha256(read_bounded(path, limit, DataFileError, "buffet file")).hexdigest()
+
+
 def read_cross_spectrum(path: str | Path) -> CrossSpectrum:
     """Read and validate a cross-PSD file (module docstring); errors name the file and field.
 

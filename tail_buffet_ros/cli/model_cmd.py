@@ -15,6 +15,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+
 def planform_outline(config: TailConfig) -> np.ndarray:
     """Corners of the trapezoidal planform (4 x 2, m), counter-clockwise from the root LE."""
     import numpy as np

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import codecs
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -830,9 +829,9 @@ def default_config_path() -> Path:
     )
 
 
-def section_hash(config: TailConfig, sections: Iterable[str], salt: str = "") -> str:
-    """SHA-256 of the named config sections (canonical JSON) plus ``salt`` (code/model version)."""
+def sections_text(config: TailConfig, sections: Iterable[str] | None = None) -> str:
+    """The named config sections (default: all) as canonical JSON: what a cache key
+    (``io.cache.key``) takes of a config."""
     whole = dataclasses.asdict(config)
-    payload = {name: whole[name] for name in sections}
-    text = json.dumps(payload, sort_keys=True, separators=(",", ":")) + salt
-    return hashlib.sha256(text.encode()).hexdigest()
+    payload = whole if sections is None else {name: whole[name] for name in sections}
+    return json.dumps(payload, sort_keys=True, separators=(",", ":"))

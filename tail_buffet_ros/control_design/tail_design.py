@@ -10,18 +10,15 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from ..aero.gaf import GAF_SCHEMA
-from ..aero.model import RFA_SCHEMA, AeroModel, build_aero_model
-from ..buffet.model import FILTER_SCHEMA, BuffetModel, build_buffet_model
-from .. import __version__
+from ..aero.model import AeroModel, build_aero_model
+from ..buffet.model import BuffetModel, build_buffet_model
 from ..io import cache
 from ..metrics import reduction
 from ..parallel import in_background
-from ..config.tail import TailConfig, section_hash
+from ..config.tail import TailConfig, sections_text
 from ..quality import warn
 from .sampled_loop import SampledEvaluation
 from .margins import SampledMargins, gain_db
-from ..structure.fe_model import FE_SCHEMA
 from ..structure.modal import Structure
 from .performance import close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
@@ -74,12 +71,6 @@ DESIGN_SECTIONS = (
     "control",
     "uncertainty",
 )
-DESIGN_SCHEMA = "design-9"  # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop;
-# 6: the root-finding tuner; 7: a gain margin where stability bounds the control; 8-9: held
-# to control.requirements over the uncertainty set, what bounds it (Tuned.bound)
-#: The schemas of the models a design is tuned on: a change of how one is computed (a new fit)
-#: changes the design too, though no config section does.
-UPSTREAM_SCHEMAS = "|".join((FE_SCHEMA, GAF_SCHEMA, RFA_SCHEMA, FILTER_SCHEMA))
 #: Grid weights past the voltage limit in a tuned design's trade-off curve (``design --out``).
 TRADEOFF_BEYOND = 3
 
@@ -142,11 +133,11 @@ def design_key(config: TailConfig, problem: ControlProblem, name: str) -> str:
     config = dataclasses.replace(
         config, control=dataclasses.replace(config.control, controller=name)
     )
-    return section_hash(
-        config,
-        DESIGN_SECTIONS,
-        f"{DESIGN_SCHEMA}|{UPSTREAM_SCHEMAS}|{name}|{problem.plant.n_modes}|{s.rate_hz!r}|"
-        f"{s.delay_samples}|{__version__}",
+    return cache.key(
+        "design",
+        sections_text(config, DESIGN_SECTIONS),
+        problem.buffet.key,  # the load itself: a measured file's bytes are in no section
+        f"{name}|{problem.plant.n_modes}|{s.rate_hz!r}|{s.delay_samples}",
     )
 
 

@@ -7,6 +7,12 @@ file and rename), so an interrupted build never leaves a half-written entry.
 
 The builders say what they cache with :func:`cached`; the objects convert themselves
 (``to_arrays`` / ``from_arrays``), so the physics knows nothing of files.
+
+Every key is made one way, :func:`key`: the entry's kind with its version and the versions of
+every kind it is derived from (:data:`KINDS`, declared once), the package's version, and the
+inputs that define it. A new version of any kind (how an FE model or a buffet fit is computed)
+so changes the key of everything below it, and no list of upstream schemas is kept anywhere
+else.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import hashlib
 import logging
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, TYPE_CHECKING, TypeVar
 
@@ -103,9 +110,61 @@ def save(kind: str, key: str, arrays: Mapping[str, np.ndarray]) -> Path | None:
     return path
 
 
+@dataclass(frozen=True)
+class Kind:
+    """A kind of cache entry: ``version`` says how it is computed (a new one when that changes),
+    ``upstream`` the kinds it is computed from."""
+
+    version: str
+    upstream: tuple[str, ...] = ()
+
+
+#: Every kind of entry, its version and what it is computed from (the folder names).
+KINDS: dict[str, Kind] = {
+    "structure": Kind("fe-2"),  # the FE solution (structure.fe_model)
+    "points": Kind("points-1", ("structure",)),  # mode shapes at planform points
+    "aic": Kind("aic-2"),  # DLM influence matrices Q_jj(k); 2: computed on the unit grid
+    "aic-steady": Kind("aic-2"),  # Q_jj at k = 0
+    "gaf": Kind("gaf-1", ("aic", "aic-steady", "points")),  # the GAF table, Eq. (20)
+    "rfa": Kind("rfa-1", ("gaf",)),  # its rational fit, Eqs. (21)-(26)
+    "sweep": Kind("flutter-1", ("rfa",)),  # the state-space stability sweep
+    "pk": Kind("flutter-1", ("gaf",)),  # the p-k solution
+    "pod": Kind("pod-1"),  # POD of the buffet cross-spectrum, Eqs. (31)-(40)
+    # the colorizing filters of Eqs. (41)-(53), fitted to the POD modes; 2: the analytic
+    # Jacobian (another local optimum); 3: no pole below the band
+    "buffet": Kind("buffet-filter-3", ("pod",)),
+    # 3: anti-windup input Hc; 4: per-patch budgets; 5: sampled loop; 6: the root-finding
+    # tuner; 7: a gain margin where stability bounds the control; 8-9: held to
+    # control.requirements over the uncertainty set, what bounds it (Tuned.bound)
+    "design": Kind("design-9", ("structure", "rfa", "buffet")),
+    "study-point": Kind("study-point-1", ("design", "sweep", "pk")),  # one study point's row
+}
+
+
+def lineage(kind: str) -> tuple[str, ...]:
+    """``kind`` and every kind upstream of it, each as ``name=version``, sorted."""
+    seen: dict[str, str] = {}
+    todo = [kind]
+    while todo:
+        k = todo.pop()
+        if k not in seen:
+            seen[k] = KINDS[k].version
+            todo.extend(KINDS[k].upstream)
+    return tuple(f"{k}={v}" for k, v in sorted(seen.items()))
+
+
+def key(kind: str, *inputs: str | float | np.ndarray) -> str:
+    """The key of an entry of ``kind`` defined by ``inputs`` (text, numbers, arrays; config
+    sections as ``config.tail.sections_text``): with its lineage (:func:`lineage`) and the
+    package's version."""
+    from .. import __version__
+
+    return digest(*lineage(kind), f"tail_buffet_ros {__version__}", *inputs)
+
+
 def digest(*parts: str | float | np.ndarray) -> str:
-    """SHA-256 of text and numbers (arrays by dtype, shape and bytes): the key of an entry
-    defined by arrays (a modal model, a GAF table) rather than by config sections."""
+    """SHA-256 of text and numbers (arrays by dtype, shape and bytes), each part framed by its
+    length (what :func:`key` hashes)."""
     import numpy as np
 
     h = hashlib.sha256()

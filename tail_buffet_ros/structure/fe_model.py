@@ -19,9 +19,8 @@ import scipy.linalg
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator, eigsh, splu
 
-from .. import __version__
 from ..io import cache
-from ..config.tail import TailConfig, section_hash
+from ..config.tail import TailConfig, sections_text
 from .memory import check_fe_memory
 from ..parallel import forked
 from .mesh import patch_corners, polygon_area
@@ -33,8 +32,6 @@ log = logging.getLogger(__name__)
 
 #: Config sections that define the FE solution (damping and truncation are applied afterwards).
 FE_SECTIONS = ("geometry", "material", "mesh", "piezo", "patches")
-#: Bump when the FE formulation changes, so stale cache entries are not reused.
-FE_SCHEMA = "fe-2"
 
 
 @dataclass(frozen=True)
@@ -87,11 +84,14 @@ class FEModel:
 
 
 def fe_cache_key(config: TailConfig) -> str:
-    """Hash of everything that defines the FE solution."""
-    salt = (
-        f"{FE_SCHEMA}|{config.modal.n_modes_computed}|{__version__}|skfem{version('scikit-fem')}"
+    """The key of the FE solution: the sections that define it, the modes computed and the FE
+    library's version."""
+    return cache.key(
+        "structure",
+        sections_text(config, FE_SECTIONS),
+        str(config.modal.n_modes_computed),
+        f"skfem{version('scikit-fem')}",
     )
-    return section_hash(config, FE_SECTIONS, salt)
 
 
 def factorize(K: sp.spmatrix) -> Callable[[np.ndarray], np.ndarray]:

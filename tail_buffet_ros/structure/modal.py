@@ -126,7 +126,7 @@ class Structure:
 
         # Cached by the mesh, the modes and the points themselves, so an FE model solved
         # uncached (a layout study's) never meets another's values.
-        key = cache.digest("points-all", self.fe.mesh_p, self.fe.mesh_t, modes, xy)
+        key = cache.key("points", self.fe.mesh_p, self.fe.mesh_t, modes, xy)
         value, dx = cache.cached(
             "points", key, build, lambda r: {"value": r[0], "dx": r[1]}, _value_and_slope
         )

@@ -103,9 +103,9 @@ class _Models:
 
     @classmethod
     def of(cls, config: TailConfig) -> "_Models":
-        from ..config.tail import section_hash
+        from ..config.tail import sections_text
 
-        key = section_hash(config, [f.name for f in dataclasses.fields(config)])
+        key = sections_text(config)
         if key not in cls._built:
             cls._built.clear()
             cls._built[key] = cls(config)

@@ -33,7 +33,6 @@ from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
-from .. import __version__
 from ..config.study import (
     AXES,
     POINT_METRICS as METRICS,
@@ -41,7 +40,8 @@ from ..config.study import (
     StudySpec,
     study_points,
 )
-from ..config.tail import TailConfig, section_hash
+from ..buffet.psd_file import file_digest
+from ..config.tail import TailConfig, sections_text
 from ..control_design.tuning import Tuned
 from ..io import cache
 from ..structure.fe_model import FEModel
@@ -49,7 +49,6 @@ from .point import evaluate_point
 
 log = logging.getLogger(__name__)
 
-POINT_SCHEMA = "study-point-1"
 #: Percentiles of the summary and the histograms.
 PERCENTILES = (5, 50, 95)
 TRAILING_COLUMNS = ("warnings", "error", "seconds")
@@ -104,25 +103,18 @@ def prepare_inputs(study: StudySpec, config: TailConfig) -> StudyInputs:
 
 
 def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) -> str:
-    """The cache key of a point: the whole base config, the point, the options and the schemas
-    of the models and designs it is computed from (a new buffet fit made the cached rows
-    stale, and they were reused)."""
-    from ..control_design.tail_design import DESIGN_SCHEMA, UPSTREAM_SCHEMAS
-
-    names = [f.name for f in dataclasses.fields(inputs.base)]
-    salt = json.dumps(
-        {
-            "point": point,
-            "controller": study.controller,
-            "spillover": study.spillover,
-            "compare_redesign": study.compare_redesign,
-            "schema": POINT_SCHEMA,
-            "models": f"{UPSTREAM_SCHEMAS}|{DESIGN_SCHEMA}",
-            "version": __version__,
-        },
-        sort_keys=True,
-    )
-    return section_hash(inputs.base, names, salt)
+    """The cache key of a point: the whole base config, the point and the options, with the
+    lineage of the models and designs it is computed from (``io.cache.KINDS``: a new buffet
+    fit made the cached rows stale, and they were reused)."""
+    options = {
+        "point": point,
+        "controller": study.controller,
+        "spillover": study.spillover,
+        "compare_redesign": study.compare_redesign,
+    }
+    base = inputs.base
+    load = "" if base.buffet.source != "file" else file_digest(base.buffet.file)
+    return cache.key("study-point", sections_text(base), load, json.dumps(options, sort_keys=True))
 
 
 def result_columns(config: TailConfig, study: StudySpec) -> list[str]:

@@ -33,7 +33,7 @@ class ControllerKind:
     weighted: bool = True
     #: Designed for the sampled loop only (needs its ``Sampling``).
     sampled_only: bool = False
-    #: Designed for the tail's uncertainty set (needs ``synthesis.RobustWeights``).
+    #: Designed for the tail's uncertainty set (needs ``control_design.controller.RobustWeights``).
     robust: bool = False
 
 

@@ -11,7 +11,8 @@ from tail_buffet_ros.controllers import (
     OUTPUT_CONTROLLER_NAMES,
     controller_kind,
 )
-from tail_buffet_ros.control_design.synthesis import Sampling, design
+from tail_buffet_ros.control_design.synthesis import design
+from tail_buffet_ros.control_design.controller import Sampling
 from tail_buffet_ros.exceptions import ConfigError
 from tail_buffet_ros.config.tail import parse_config
 import dataclasses

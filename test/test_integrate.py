@@ -8,10 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tail_buffet_ros.control_design.synthesis import (
-    design,
-    static_controller,
-)
+from tail_buffet_ros.control_design.synthesis import design
+from tail_buffet_ros.control_design.controller import static_controller
 from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
     FinNoise,

@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.control_design.performance import delay_margin
-from tail_buffet_ros.control_design.synthesis import (
-    design,
-    static_controller,
-)
+from tail_buffet_ros.control_design.synthesis import design
+from tail_buffet_ros.control_design.controller import static_controller
 from tail_buffet_ros.control_design.sampled_loop import discretize_plant
 
 from control_helpers import first_order_plant

@@ -156,7 +156,7 @@ def test_a_node_logs_the_warnings_of_the_models_it_loads():
 @pytest.mark.slow
 def test_a_design_unstable_on_the_spillover_plant_is_a_warning(default_raw):
     from tail_buffet_ros.control_design.tail_design import spillover_check
-    from tail_buffet_ros.control_design.synthesis import static_controller
+    from tail_buffet_ros.control_design.controller import static_controller
     from tail_buffet_ros.control_design.tuning import Tuned
 
     cfg = _coarse(default_raw)

@@ -17,8 +17,8 @@ from tail_buffet_ros.control_design.synthesis import (
     lq_cost,
     lqr_gain,
     suboptimal_gain,
-    weights,
 )
+from tail_buffet_ros.control_design.controller import weights
 from tail_buffet_ros.simulation.integrate import (
     ControllerStepper,
     PlantStepper,
@@ -156,7 +156,7 @@ def test_discrete_designs_are_optimal_for_their_sampled_loop(problem, name, dela
     one), so no perturbation of its matrices may lower the loop's LQ cost, computed by the
     discrete Lyapunov equation of the assembled loop (not by the Riccati equations of the
     design): a filter of the wrong timing (predictor for filter, the delay ignored) fails."""
-    from tail_buffet_ros.control_design.synthesis import Sampling
+    from tail_buffet_ros.control_design.controller import Sampling
     from tail_buffet_ros.control_design.sampled_loop import SampledEvaluation
 
     p, dt, noise, rho = problem.plant, 1 / 500, 1e-7, 3e-11
@@ -206,13 +206,13 @@ def test_covariance_from_one_schur_form_matches_scipy_and_refuses_unstable():
 def test_a_filter_solved_once_per_plant_is_that_plants(problem):
     """The Kalman gain is kept per plant (it has no rho in it): a plant that shares the first
     one's A but has other sensors gets its own filter, equal to one designed from scratch."""
-    from tail_buffet_ros.control_design import synthesis
+    from tail_buffet_ros.control_design import controller
 
     p = problem.plant
     fewer = dataclasses.replace(p, C_y=p.C_y[:2].copy())
     first = design(p, "lqg", RHO, sensor_noise=1e-7)
     other = design(fewer, "lqg", RHO, sensor_noise=1e-7)
-    synthesis._FILTER_GAINS.clear()
+    controller._FILTER_GAINS.clear()
     fresh = design(fewer, "lqg", RHO, sensor_noise=1e-7)
     np.testing.assert_array_equal(other.Bc, fresh.Bc)
     assert first.Bc.shape[1] == p.C_y.shape[0] and other.Bc.shape[1] == 2

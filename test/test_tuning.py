@@ -89,7 +89,7 @@ def test_designs_are_judged_on_the_sampled_loop_that_runs(problem, name):
     """Tuned at 250 Hz with the one-sample delay and the sensor noise: the voltage limit and the
     reduction hold in a long sample-by-sample run of that loop (the steppers of the nodes),
     an independent route to the discrete Lyapunov figures the tuning used."""
-    from tail_buffet_ros.control_design.synthesis import Sampling
+    from tail_buffet_ros.control_design.controller import Sampling
     from tail_buffet_ros.control_design.sampled_loop import SampledEvaluation
 
     p, dt, noise = problem.plant, 1 / 250, 1e-7

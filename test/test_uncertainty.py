@@ -1,5 +1,5 @@
 """The uncertainty set as plants (control_design.uncertainty), the robust discrete LQG
-(synthesis.robust_discrete_lqg_controller) and the tuner held to the requirements
+(sampled_synthesis.robust_discrete_lqg_controller) and the tuner held to the requirements
 (tuning.hold_to, control_design.requirements), on the coarse tail."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.control_design import uncertainty as un
-from tail_buffet_ros.control_design.synthesis import RobustWeights, design
+from tail_buffet_ros.control_design.synthesis import design
+from tail_buffet_ros.control_design.controller import RobustWeights
 from tail_buffet_ros.control_design.tail_design import (
     design_evaluation,
     design_margins,
@@ -99,7 +100,7 @@ def test_corners_and_rms_errors_of_the_default_set(default_raw):
 def test_model_derivatives_are_the_finite_difference_of_the_sampled_plant(problem):
     """d[Phi, Gamma]/ds by the block exponential against a central difference of the ZOH of
     A + s dA (the stiffness direction)."""
-    from tail_buffet_ros.control_design.synthesis import _model_derivatives
+    from tail_buffet_ros.control_design.sampled_synthesis import _model_derivatives
     from tail_buffet_ros.control_design.discretize import zoh
 
     dA = un.parameter_directions(problem.aero, problem.buffet, problem.plant)["stiffness_scale"]

@@ -15,7 +15,7 @@ from ..quality import warn
 
 if TYPE_CHECKING:
     import numpy as np
-    from ..control_design.synthesis import Controller
+    from ..control_design.controller import Controller
     from ..control_design.tail_design import ControlProblem
     from ..control_design.tuning import Tuned
     from ..simulation.open_closed import LoopComparison

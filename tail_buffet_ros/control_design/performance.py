@@ -13,7 +13,7 @@ import scipy.linalg
 
 from ..metrics import three_sigma
 from .plant import Plant
-from .synthesis import Controller, measurement
+from .controller import Controller, measurement
 
 
 @dataclass(frozen=True)

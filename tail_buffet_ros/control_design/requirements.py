@@ -29,7 +29,7 @@ import numpy as np
 from ..config.tail import TailConfig
 from .margins import SampledMargins, gain_db
 from .plant import Plant
-from .synthesis import Controller
+from .controller import Controller
 from .uncertainty import ModelError, corners, perturbed_plant
 
 

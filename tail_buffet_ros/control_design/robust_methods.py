@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from .synthesis import RobustWeights, design
+from .synthesis import design
+from .controller import RobustWeights
 from .tuning import Tuned
 
 #: Each family's knob values.

@@ -29,7 +29,7 @@ import scipy.linalg
 from . import discretize
 from .performance import Statistics
 from .plant import Plant
-from .synthesis import Controller, measurement
+from .controller import Controller, measurement
 
 
 @dataclass(frozen=True)

@@ -36,114 +36,37 @@ J = E[x^T Q x + V^T R V] under the plant's unit white-noise buffet input, with Q
   ``Sampling``, the discrete LQR of the sampled loop (the held voltage as a controller state).
 - ``off``: no control.
 
-Every controller is the LTI map from its measurement to the voltages,
-x_c' = A_c x_c + B_c y, V = C_c x_c + D_c y (static gains: V = -K y, so D_c = -K), plus the
-anti-windup input H_c: x_c' = A_c x_c + B_c y + H_c (V_applied - V), zero while nothing limits V.
-A discrete-time design (``Controller.dt``) holds the same matrices of
-x_c,k+1 = A x_c,k + B y_k + H (V_k - raw_k), raw_k = C x_c,k + D y_k.
+Every controller is the LTI map of :mod:`.controller` (with its anti-windup input); the
+sampled loop's designs (``dlqg``, ``rdlqg``, the discrete ``lqr``) are in
+:mod:`.sampled_synthesis`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import logging
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
-from .discretize import plant_dynamics
-from .plant import Plant
 from ..controllers import controller_kind
+from .controller import (
+    Controller,
+    DesignOptions,
+    RobustWeights,
+    Sampling,
+    per_plant,
+    static_controller,
+    weights,
+)
+from .plant import Plant
+from .sampled_synthesis import (  # noqa: F401  (named by the registry: design() finds them here)
+    discrete_lqg_controller,
+    discrete_lqr_controller,
+    robust_discrete_lqg_controller,
+)
 
 log = logging.getLogger(__name__)
-
-#: Per-plant results by (ids of the plant's A, B_u, B_w, C_y; what else defines them) -> (those
-#: arrays, result): a Kalman filter does not depend on rho, and the tuner designs tens of
-#: controllers on one plant. The stored arrays keep their ids from being reused; a few are kept.
-_FILTER_GAINS: dict[tuple, tuple[tuple, object]] = {}
-_FILTER_PLANTS = 8
-
-
-def _filter_gain(plant: Plant, key: tuple, solve):
-    """``solve()`` of ``plant`` (a filter gain, a model's derivatives), once per plant and
-    ``key``."""
-    arrays = (plant.A, plant.B_u, plant.B_w, plant.C_y)
-    k = (*map(id, arrays), *key)
-    hit = _FILTER_GAINS.get(k)
-    if hit is not None and all(a is b for a, b in zip(hit[0], arrays)):
-        return hit[1]
-    if len(_FILTER_GAINS) >= _FILTER_PLANTS:
-        _FILTER_GAINS.pop(next(iter(_FILTER_GAINS)))
-    gain = solve()
-    _FILTER_GAINS[k] = (arrays, gain)
-    return gain
-
-
-@dataclass(frozen=True)
-class Controller:
-    """An LTI controller from a measurement (sensor velocities, or the full state) to V."""
-
-    name: str
-    Ac: np.ndarray
-    Bc: np.ndarray
-    Cc: np.ndarray
-    Dc: np.ndarray
-    full_state: bool = False
-    rho: float | None = None
-    #: Per-patch voltage budgets: R = rho diag(r_scale) (None: R = rho I).
-    r_scale: np.ndarray | None = None
-    #: Anti-windup input (n_c, m): how V_applied - V enters the state. For the LQG controller
-    #: the plant's B_u, so the estimator sees the voltage the plant got (the observer form of
-    #: K. J. Astrom and L. Rundqwist, ACC 1989: x_c' = (A_c - H_c C_c) x_c + (B_c - H_c D_c) y
-    #: + H_c V_applied); None: no state to protect, or none known (zeros).
-    Hc: np.ndarray | None = None
-    #: Designed in discrete time for this sample period (s); None: a continuous-time design.
-    dt: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.Hc is None:
-            object.__setattr__(self, "Hc", np.zeros((self.Ac.shape[0], self.Cc.shape[0])))
-
-    @property
-    def is_static(self) -> bool:
-        """True for a pure gain."""
-        return self.Ac.shape[0] == 0
-
-    @property
-    def K(self) -> np.ndarray:
-        """The static gain of V = -K y (static controllers only)."""
-        if not self.is_static:
-            raise ValueError(f"controller {self.name!r} is dynamic; it has no static gain")
-        return -self.Dc
-
-
-def static_controller(
-    name: str, K: np.ndarray, full_state: bool = False, rho: float | None = None
-) -> Controller:
-    """V = -K y as a :class:`Controller`."""
-    m, p = K.shape
-    return Controller(
-        name=name,
-        Ac=np.zeros((0, 0)),
-        Bc=np.zeros((0, p)),
-        Cc=np.zeros((m, 0)),
-        Dc=-K,
-        full_state=full_state,
-        rho=rho,
-    )
-
-
-def measurement(plant: Plant, controller: Controller) -> np.ndarray:
-    """The rows the controller measures: the sensors, or the identity for full state."""
-    return np.eye(plant.n_states) if controller.full_state else plant.C_y
-
-
-def weights(plant: Plant, rho: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Q = C_A^T C_A and R = rho I, or R = diag(rho) for one weight per patch."""
-    n_u = plant.B_u.shape[1]
-    return plant.C_A.T @ plant.C_A, np.diag(np.broadcast_to(np.asarray(rho, float), (n_u,)))
 
 
 def lqr_gain(plant: Plant, rho: float) -> tuple[np.ndarray, np.ndarray]:
@@ -288,7 +211,7 @@ def lqg_controller(plant: Plant, rho: float, options: DesignOptions) -> Controll
     sensor_noise, hsv_tolerance = options.sensor_noise, options.hsv_tolerance
     F, _ = lqr_gain(plant, rho)
     n_y = plant.C_y.shape[0]
-    L = _filter_gain(
+    L = per_plant(
         plant,
         ("lqe", sensor_noise),
         lambda: np.asarray(
@@ -318,263 +241,6 @@ def lqg_controller(plant: Plant, rho: float, options: DesignOptions) -> Controll
                 Hr = None
             return Controller(name="lqg", Ac=Ar, Bc=W.T @ L, Cc=Cr, Dc=Dc, rho=rho, Hc=Hr)
     return Controller(name="lqg", Ac=Ac, Bc=L, Cc=-F, Dc=Dc, rho=rho, Hc=plant.B_u)
-
-
-@dataclass(frozen=True)
-class Sampling:
-    """The sampled loop a controller runs in: period ``dt`` (s), ``delay_samples`` (0 or 1)
-    of computation delay (the command of sample k applied at sample k + 1)."""
-
-    dt: float
-    delay_samples: int
-
-
-def _delayed_model(plant: Plant, sampling: Sampling):
-    """(A, B, Q_w, Q) of the sampled plant in the state the controller must know: [x_k; V_k-1]
-    with the one-sample delay (the held voltage: z_k+1 = [Phi x_k + Gamma V_k-1; V_k]), else x_k;
-    Q_w the increments' covariance, Q the weight on z_A."""
-    Phi, Gamma, L = plant_dynamics(plant, sampling.dt)
-    Q = plant.C_A.T @ plant.C_A
-    if not sampling.delay_samples:
-        return Phi, Gamma, L @ L.T, Q
-    n, m = Gamma.shape
-    A = np.block([[Phi, Gamma], [np.zeros((m, n + m))]])
-    B = np.vstack([np.zeros((n, m)), np.eye(m)])
-    pad = np.zeros((m, m))
-    return A, B, scipy.linalg.block_diag(L @ L.T, pad), scipy.linalg.block_diag(Q, pad)
-
-
-def _dlqr(
-    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray | None = None
-) -> np.ndarray:
-    """K = (R + B^T P B)^-1 (B^T P A + S^T) of the discrete Riccati equation with the cost's
-    cross term 2 x^T S u (scipy's solver: slycot's SG02AD, under ``control.dlqr``, fails on the
-    delay state's zero eigenvalues here)."""
-    P = scipy.linalg.solve_discrete_are(A, B, Q, R, s=S)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + (0 if S is None else S.T))
-
-
-def discrete_lqr_controller(plant: Plant, rho, sampling: Sampling) -> Controller:
-    """The full-state discrete LQR of the sampled loop, J = sum z_A,k^2 + V_k^T R V_k: V_k = -K_x
-    x_k - K_u V_k-1 with the one-sample delay, the held voltage V_k-1 the controller's own state
-    (anti-windup: it holds the voltage applied)."""
-    A, B, _, Q = _delayed_model(plant, sampling)
-    _, R = weights(plant, rho)
-    K = _dlqr(A, B, Q, R)
-    n, m = plant.n_states, B.shape[1]
-    if not sampling.delay_samples:
-        return dataclasses.replace(
-            static_controller("lqr", K, full_state=True, rho=rho), dt=sampling.dt
-        )
-    K_x, K_u = K[:, :n], K[:, n:]
-    return Controller(
-        name="lqr",
-        Ac=-K_u,
-        Bc=-K_x,
-        Cc=-K_u,
-        Dc=-K_x,
-        full_state=True,
-        rho=rho,
-        Hc=np.eye(m),
-        dt=sampling.dt,
-    )
-
-
-def discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Controller:
-    """The discrete LQG of the sampled loop ``options.sampling`` (module docstring): with the
-    predicted state zbar_k of :func:`_delayed_model`'s model, zhat_k = zbar_k + M (y_k - C zbar_k),
-    V_k = -K zhat_k, zbar_k+1 = A zhat_k + B V_k, M = P C^T (C P C^T + R_v)^-1 from the filter's
-    Riccati equation (R_v = sensor_noise / dt per sample); anti-windup H = B (the model fed the
-    applied voltage)."""
-    sensor_noise, sampling = options.sensor_noise, options.sampling
-    A, B, Qw, Q = _delayed_model(plant, sampling)
-    _, R = weights(plant, rho)
-    K = _dlqr(A, B, Q, R)
-    C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], A.shape[0] - plant.n_states))])
-    Rv = (sensor_noise / sampling.dt) * np.eye(C.shape[0])
-
-    M = _filter_gain(plant, ("dlqe", sensor_noise, sampling), lambda: _kalman(A, C, Qw, Rv))
-    return _filtered_lqg("dlqg", A, B, C, K, M, rho, sampling.dt)
-
-
-def _kalman(A: np.ndarray, C: np.ndarray, Qw: np.ndarray, Rv: np.ndarray) -> np.ndarray:
-    """The discrete Kalman filter's gain in its filtered form, M = P C^T (C P C^T + R_v)^-1."""
-    P = scipy.linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
-    return np.linalg.solve(C @ P @ C.T + Rv, C @ P).T
-
-
-def _filtered_lqg(name, A, B, C, K, M, rho, dt) -> Controller:
-    """The discrete LQG of model (A, B, C) in its filtered form: zhat = zbar + M (y - C zbar),
-    V = -K zhat, zbar+ = A zhat + B V; the anti-windup input H = B (the model fed the applied
-    voltage)."""
-    closed = A - B @ K
-    filtered = np.eye(A.shape[0]) - M @ C
-    return Controller(
-        name=name,
-        Ac=closed @ filtered,
-        Bc=closed @ M,
-        Cc=-K @ filtered,
-        Dc=-K @ M,
-        rho=rho,
-        Hc=B,
-        dt=dt,
-    )
-
-
-@dataclass(frozen=True, eq=False)
-class RobustWeights:
-    """What the robust discrete LQG (:func:`robust_discrete_lqg_controller`) needs beyond the
-    dlqg's: the uncertain parameters' directions dA/ds of the continuous plant with their rms
-    errors over the set, the per-patch gains' rms error, the errors' persistence tau (s), and
-    the frequency-shaped control weight (corner, Hz; weight relative to R)."""
-
-    directions: tuple[tuple[np.ndarray, float], ...] = ()
-    patch_error: float = 0.0
-    correlation_time: float = 0.45
-    shaping_hz: float = 1.0
-    shaping_weight: float = 0.0
-    #: Roll-off: the voltages above this corner (Hz; V minus its first-order low-pass) weighted
-    #: ``rolloff_weight`` times R (0: none), to keep the loop's gain off the modes left out.
-    rolloff_hz: float = 100.0
-    rolloff_weight: float = 0.0
-    iterations: int = 2  # redesigns with the last design's own state covariance
-    #: Loop-transfer recovery at the plant input (Doyle and Stein, IEEE TAC 26, 1981): the
-    #: variance (V^2 per sample) of fictitious voltage noise the filter assumes (0: none).
-    input_noise: float = 0.0
-
-
-def _model_derivatives(plant: Plant, dA: np.ndarray, dt: float) -> np.ndarray:
-    """d/ds of the sampled plant's [Phi, Gamma] for A + s dA: the upper right block of the
-    exponential of [[M, dM], [0, M]] dt with M = [[A, B_u], [0, 0]] (the ZOH's augmented matrix;
-    R. M. Wilcox, J. Math. Phys. 8, 1967), exact where a finite difference would lose digits."""
-    n, m = plant.B_u.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:] = plant.A, plant.B_u
-    dM = np.zeros_like(M)
-    dM[:n, :n] = dA
-    E = scipy.linalg.expm(np.block([[M, dM], [np.zeros_like(M), M]]) * dt)
-    return E[:n, n + m : 2 * n + m + m]
-
-
-def _model_covariance(A, B, C, Qw, Rv, ctrl: "Controller") -> np.ndarray:
-    """Stationary covariance of the design model's state z (z+ = A z + B V + w, y = C z + v)
-    in closed loop with ``ctrl`` (x_c+ = A_c x_c + B_c y, V = C_c x_c + D_c y), by the
-    discrete Lyapunov equation."""
-    N, nc = A.shape[0], ctrl.Ac.shape[0]
-    Phi = np.block([[A + B @ ctrl.Dc @ C, B @ ctrl.Cc], [ctrl.Bc @ C, ctrl.Ac]])
-    G = np.block([[np.eye(N), B @ ctrl.Dc], [np.zeros((nc, N)), ctrl.Bc]])
-    W = G @ scipy.linalg.block_diag(Qw, Rv) @ G.T
-    if np.max(np.abs(np.linalg.eigvals(Phi))) >= 1.0:
-        raise np.linalg.LinAlgError(
-            "rdlqg: a design of the iteration does not stabilise its model"
-        )
-    X = scipy.linalg.solve_discrete_lyapunov(Phi, 0.5 * (W + W.T))[:N, :N]
-    return 0.5 * (X + X.T)
-
-
-def robust_discrete_lqg_controller(plant: Plant, rho, options: DesignOptions) -> Controller:
-    """The robust discrete LQG (module docstring) on :func:`_delayed_model`'s model
-    z = [x_k; V_k-1]:
-
-    - **Frequency-shaped cost**: J = sum z_A^2 + V^T R V + w^T (c R) w with w the voltages'
-      first-order low-pass at ``shaping_hz`` (w_k+1 = a w_k + (1 - a) V_k, a = exp(-2 pi f dt)),
-      a controller state it knows exactly: the quasi-static loop, which velocity sensors do not
-      see and which limited the dlqg's margins (a pole pair at 0.8 Hz), costs c R more; with a
-      roll-off, the voltages above ``rolloff_hz`` (V minus its low-pass there) cost c_r R more,
-      which keeps the loop's gain off the structural modes the model leaves out (spillover).
-    - **Sensitivity-weighted filter**: for each uncertain parameter s_i of rms error sigma_i
-      over the set, the model error (dF/ds_i) z delta_i, with F = [Phi, Gamma] and delta_i white
-      of intensity 2 sigma_i^2 tau (an error of persistence tau), is process noise of covariance
-      (2 sigma_i^2 tau / dt) (dF/ds_i) X (dF/ds_i)^T per sample, X the design's own state
-      covariance (the per-patch gains: Gamma diag(X_VV) Gamma^T); the filter then trusts the
-      model's modes no more than the set warrants. X depends on the design: it starts from the
-      shaped design with the nominal filter and is updated ``iterations`` times.
-
-    ``options.robust`` None: no shaping, no state-dependent noise (the ``dlqg``, augmented)."""
-    weights_ = options.robust or RobustWeights()
-    sampling, sensor_noise = options.sampling, options.sensor_noise
-    A, B, Qw, Q = _delayed_model(plant, sampling)
-    n, N, m = plant.n_states, A.shape[0], B.shape[1]
-    dt = sampling.dt
-    _, R = weights(plant, rho)
-    # The shaping states (controller states, noise-free): w, the low-pass at shaping_hz,
-    # weighted by c R; with a roll-off, h, the low-pass at rolloff_hz, and V - h (what is above
-    # it) weighted by c_r R, so J gains V^T c_r R V - 2 V^T c_r R h + h^T c_r R h.
-    lows = [(weights_.shaping_hz, weights_.shaping_weight)]
-    if weights_.rolloff_weight:
-        lows.append((weights_.rolloff_hz, 0.0))
-    poles = [float(np.exp(-2 * np.pi * f * dt)) for f, _ in lows]
-    Aa = scipy.linalg.block_diag(A, *(p * np.eye(m) for p in poles))
-    Ba = np.vstack([B, *((1 - p) * np.eye(m) for p in poles)])
-    Qa = scipy.linalg.block_diag(Q, *(c * R for _, c in lows))
-    R_total, cross = R, None
-    if weights_.rolloff_weight:
-        Wr = weights_.rolloff_weight * R
-        Qa[-m:, -m:] += Wr
-        R_total = R + Wr
-        cross = np.zeros((Aa.shape[0], m))
-        cross[-m:] = -Wr
-    K = _dlqr(Aa, Ba, Qa, R_total, cross)
-    n_shaping = Aa.shape[0] - N
-    C = np.hstack([plant.C_y, np.zeros((plant.C_y.shape[0], N - n))])
-    Ca = np.hstack([C, np.zeros((C.shape[0], n_shaping))])
-    Rv = (sensor_noise / dt) * np.eye(C.shape[0])
-    _, Gamma, _ = plant_dynamics(plant, dt)
-    delay = bool(sampling.delay_samples)
-
-    def derivative(dA: np.ndarray) -> np.ndarray:
-        dF = _model_derivatives(plant, dA, dt)  # d[Phi, Gamma] / ds
-        D = np.zeros((N, N))
-        if delay:
-            D[:n, :] = dF
-        else:  # z = x: Gamma multiplies V_k, the controller's own output, not a state
-            D[:n, :n] = dF[:, :n]
-        return D
-
-    # Keyed by the direction's bytes, not its id: a freed array's id can be reused by another
-    # direction (stiffness and damping) of the same plant.
-    terms = [
-        (
-            _filter_gain(
-                plant,
-                ("rdlqg-dF", hashlib.sha1(np.ascontiguousarray(dA)).hexdigest(), dt, delay),
-                lambda dA=dA: derivative(dA),
-            ),
-            sigma,
-        )
-        for dA, sigma in weights_.directions
-    ]
-
-    def controller(X: np.ndarray | None) -> Controller:
-        Qf = Qw.copy()
-        if weights_.input_noise:
-            Qf[:n, :n] += weights_.input_noise * Gamma @ Gamma.T
-        if X is not None:
-            scale = 2 * weights_.correlation_time / dt
-            for D, sigma in terms:
-                Qf += scale * sigma**2 * D @ X @ D.T
-            if weights_.patch_error and delay:
-                Qf[:n, :n] += scale * weights_.patch_error**2 * (Gamma * np.diag(X)[n:]) @ Gamma.T
-        Qf_a = scipy.linalg.block_diag(0.5 * (Qf + Qf.T), np.zeros((n_shaping, n_shaping)))
-        return _filtered_lqg("rdlqg", Aa, Ba, Ca, K, _kalman(Aa, Ca, Qf_a, Rv), rho, dt)
-
-    ctrl = controller(None)
-    if not terms and not weights_.patch_error:
-        return ctrl
-    for _ in range(weights_.iterations):
-        ctrl = controller(_model_covariance(A, B, C, Qw, Rv, ctrl))
-    return ctrl
-
-
-@dataclass(frozen=True)
-class DesignOptions:
-    """What a design function may use beyond the plant and the weight."""
-
-    sensor_noise: float = 1e-7  # sensor noise intensity (m/s)^2 / Hz
-    start: np.ndarray | None = None  # warm start (``ControllerKind.warm_start``): a gain
-    hsv_tolerance: float = 0.0  # lqg: balanced truncation (relative Hankel singular value)
-    sampling: Sampling | None = None  # the loop the design is for
-    robust: RobustWeights | None = None  # rdlqg: its robustness weights
 
 
 def design(

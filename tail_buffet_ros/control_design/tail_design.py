@@ -24,7 +24,8 @@ from .performance import close_loop, delay_margin, statistics
 from .plant import Plant, build_plant
 from ..controllers import controller_kind
 from .requirements import RequirementCheck
-from .synthesis import Controller, RobustWeights, Sampling, design
+from .synthesis import design
+from .controller import Controller, RobustWeights, Sampling
 from .tuning import Tuned, hold_to, spend_budgets, tune
 from .uncertainty import config_errors, parameter_directions
 

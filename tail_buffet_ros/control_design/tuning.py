@@ -34,7 +34,8 @@ from ..quality import warn
 from .performance import Statistics, close_loop, statistics
 from .plant import Plant
 from ..controllers import controller_kind
-from .synthesis import Controller, Sampling, design
+from .synthesis import design
+from .controller import Controller, Sampling
 
 Evaluate = Callable[[Plant, Controller], Statistics]
 log = logging.getLogger(__name__)

@@ -114,7 +114,7 @@ def test_a_spillover_instability_is_said_loudly(voltage_limited):
     delay, drives the modes it leaves out unstable on this tail's sampled loop (measured): the
     check must say so, not pass it. The tuned one (6 dB) passes it."""
     from tail_buffet_ros.control_design.tail_design import design_evaluation, design_sampling
-    from tail_buffet_ros.control_design.tuning import spend_budgets
+    from tail_buffet_ros.control_design.budgets import spend_budgets
 
     cfg, problem, t = voltage_limited
     c = cfg.control

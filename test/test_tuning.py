@@ -69,7 +69,7 @@ def test_per_patch_budgets_reach_the_lqr_optimum_under_per_patch_limits(problem)
     state feedback, and diag(R) are its multipliers: the budgets' design must beat the shared
     weight, spend every patch's budget (all constraints active) and not be beaten by other
     weightings put on the same voltage boundary (random directions, an independent search)."""
-    from tail_buffet_ros.control_design.tuning import _voltage_boundary, spend_budgets
+    from tail_buffet_ros.control_design.budgets import _voltage_boundary, spend_budgets
 
     p, rms_open = problem.plant, problem.rms_open
     shared = tune(p, "lqr", 600.0, np.geomspace(1e-12, 1e-8, 9), 1e-7, rms_open)

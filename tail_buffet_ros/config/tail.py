@@ -444,7 +444,7 @@ class Control:
     lqg_hsv_tolerance: float = spec(1e-4, lo=0, hi=1, hi_open=True)
     rho_grid: WeightGrid = spec(WeightGrid())
     #: ``shared``: R = rho I; ``per_patch``: R = rho diag(s), every patch's budget spent where
-    #: that helps (``control_design.tuning.spend_budgets``).
+    #: that helps (``control_design.budgets.spend_budgets``).
     voltage_budgets: str = spec("shared", choices=("shared", "per_patch"))
     requirements: Requirements = spec(Requirements())
     robust: RobustDesign = spec(RobustDesign())

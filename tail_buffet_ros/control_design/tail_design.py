@@ -26,7 +26,8 @@ from ..controllers import controller_kind
 from .requirements import RequirementCheck
 from .synthesis import design
 from .controller import Controller, RobustWeights, Sampling
-from .tuning import Tuned, hold_to, spend_budgets, tune
+from .budgets import spend_budgets
+from .tuning import Tuned, hold_to, tune
 from .uncertainty import config_errors, parameter_directions
 
 log = logging.getLogger(__name__)

@@ -16,7 +16,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import pytest  # noqa: E402
 import yaml  # noqa: E402
 
-from tail_buffet_ros.config.tail import TailConfig, _Loader, default_config_path, parse_config
+from tail_buffet_ros.config.tail import TailConfig, default_config_path, parse_config
+from tail_buffet_ros.io.yaml_reader import Loader
 from tail_buffet_ros.quality import ResultWarning
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="session")
 def default_raw() -> dict:
     """The packaged default config as a plain mapping."""
-    return yaml.load(default_config_path().read_text(), Loader=_Loader)
+    return yaml.load(default_config_path().read_text(), Loader=Loader)
 
 
 def raw_with(raw: dict, **sections) -> dict:

@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 from ..exceptions import ConfigError
 from .schema import build, fail, spec
-from .tail import read_yaml
+from ..io.yaml_reader import read_yaml
 
 
 class AxisRange(NamedTuple):

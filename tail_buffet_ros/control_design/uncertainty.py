@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config.tail import TailConfig, Uncertainty
+from ..config.tail import TailConfig
+from ..config.control import Uncertainty
 from .plant import Plant, build_plant
 
 

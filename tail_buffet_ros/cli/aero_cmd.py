@@ -159,7 +159,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
 def _plots(out: Path, model: AeroModel, roger, study, sweep, pk) -> list[Path]:
     import numpy as np
 
-    from ..analysis.plots import plot_gaf_fit, plot_rfa_study, plot_root_locus, plot_vg
+    from ..analysis.model_plots import plot_gaf_fit, plot_rfa_study, plot_root_locus, plot_vg
 
     k = model.table.k
     dense = np.geomspace(k.min(), k.max(), 300)

@@ -68,7 +68,7 @@ def analyze_tails(
 ) -> dict[str, Any]:
     """A twin-tail recording: each fin's analysis (``fins``; plots in ``out``/<fin>) and how
     the first two fins' responses correlate (``inter_fin``, ``inter_fin.png``)."""
-    from ..analysis.plots import plot_inter_fin
+    from ..analysis.loop_plots import plot_inter_fin
     from ..analysis.replay import analyze, inter_fin, read_recording
 
     results = {n: analyze(read_recording(mcap, f"/{n}"), settle, switch) for n in tails}
@@ -93,7 +93,7 @@ def analyze_tails(
 def replay_plots(out: Path, result: Analysis) -> list[Path]:
     """Displacement and voltage histories, and when there are data for them, the PSDs of both
     segments and the latency histogram."""
-    from ..analysis.plots import (
+    from ..analysis.loop_plots import (
         plot_latency_histogram,
         plot_replay_displacement,
         plot_replay_psd,

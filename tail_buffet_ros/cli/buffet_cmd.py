@@ -93,7 +93,7 @@ def run_buffet(args: argparse.Namespace) -> dict[str, Any]:
 
 def _plots(out: Path, cfg: TailConfig, model: BuffetModel) -> list[Path]:
     from ..structure.modal import Structure
-    from ..analysis.plots import plot_pod, plot_spectra
+    from ..analysis.model_plots import plot_pod, plot_spectra
 
     natural = Structure.from_config(cfg).fe.freq_hz[: cfg.modal.n_modes]
     N = model.spectrum.n_points

@@ -82,7 +82,7 @@ def run_clearance_command(args: argparse.Namespace) -> dict[str, Any]:
     if not summary["cleared"]:
         warn(f"clearance: {summary['verdict']}")
     if args.out is not None:
-        from ..analysis.plots import plot_clearance
+        from ..analysis.study_plots import plot_clearance
 
         args.out.mkdir(parents=True, exist_ok=True)
         clearance.write_table(args.out / "clearance.csv", result)

@@ -202,7 +202,7 @@ def run_design(args: argparse.Namespace) -> dict[str, Any]:
 def robust_methods_plot(out: Path, cfg: TailConfig, problem: ControlProblem, check, summary):
     """The robust design families (``control_design.robust_methods``) and their plot;
     ``check``: the design's ``requirements.RequirementCheck``."""
-    from ..analysis.plots import plot_robust_methods
+    from ..analysis.study_plots import plot_robust_methods
     from ..control_design.robust_methods import compare
 
     c = cfg.control
@@ -225,7 +225,7 @@ def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tune
     frequency, with the simultaneous disk margin and the requirement marked."""
     import numpy as np
 
-    from ..analysis.plots import plot_margins
+    from ..analysis.loop_plots import plot_margins
     from ..control_design.tail_design import design_margins
     from ..control_design.margins import frequency_grid
 
@@ -244,7 +244,7 @@ def margin_plot(out: Path, cfg: TailConfig, problem: ControlProblem, tuned: Tune
 def tradeoff_plot(out: Path, cfg: TailConfig, problem: ControlProblem) -> Path:
     """Trade-off curves of every controller (reduction against 3-sigma voltage)."""
     from ..control_design.tail_design import tuned_controller
-    from ..analysis.plots import plot_tradeoff
+    from ..analysis.loop_plots import plot_tradeoff
 
     curves = {
         name: tuned_controller(cfg, problem, name)
@@ -312,7 +312,7 @@ def _simulation_plots(out: Path, problem, c: LoopComparison) -> list[Path]:
     import numpy as np
 
     from ..control_design.sampled_loop import displacement_psd
-    from ..analysis.plots import plot_displacement, plot_psd_open_closed, plot_voltages
+    from ..analysis.loop_plots import plot_displacement, plot_psd_open_closed, plot_voltages
 
     results, loops, dt, settle = c.runs, c.loops, c.dt, c.settle_samples
     f = np.linspace(0.5, min(0.45 / dt, 200.0), 800)

@@ -215,7 +215,7 @@ def _summary(args, layouts, study, usable, front) -> dict[str, Any]:
 def _artifacts(args, summary, study, usable, front) -> list[Path]:
     """``layout.json``, ``layouts.png`` (the 12 best bounds on the planform),
     ``layout_pareto.png`` and ``best_patches.yaml`` in ``args.out``."""
-    from ..analysis.plots import plot_layouts, plot_layout_pareto
+    from ..analysis.study_plots import plot_layouts, plot_layout_pareto
     from ..cli.model_cmd import planform_outline
     from ..structure.mesh import patch_corners
     from ..control_design.layout import layout_config

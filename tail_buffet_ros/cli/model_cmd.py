@@ -74,7 +74,7 @@ def write_plots(out: Path, structure: Structure, modal: ModalModel) -> list[Path
     import numpy as np
 
     from ..structure.mesh import patch_corners
-    from ..analysis.plots import plot_fields
+    from ..analysis.model_plots import plot_fields
 
     cfg = structure.config
     locs = structure.evaluator.dof_locations

@@ -58,7 +58,7 @@ def run_placement(args: argparse.Namespace) -> dict[str, Any]:
         "config_sensors_reduction_pct": 100 * current_red,
     }
     if args.out is not None:
-        from ..analysis.plots import plot_placement
+        from ..analysis.loop_plots import plot_placement
 
         args.out.mkdir(parents=True, exist_ok=True)
         first = np.array([r for _, r in steps[0].candidates])

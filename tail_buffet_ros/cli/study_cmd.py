@@ -81,7 +81,7 @@ def run_study_command(args: argparse.Namespace) -> dict[str, Any]:
 def study_plots(study, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """Heat maps over the spec's two axes, histograms of the Monte Carlo metrics, fixed against
     redesigned (when the rows have both)."""
-    from ..analysis.plots import (
+    from ..analysis.study_plots import (
         STUDY_MAPS,
         plot_fixed_vs_redesigned,
         plot_study_heatmaps,

@@ -315,7 +315,7 @@ class SensitivityCurves:
 def sensitivity_curves(
     dplant: DiscretePlant, dctrl: DiscreteController, delay_samples: int, freq_hz: np.ndarray
 ) -> SensitivityCurves:
-    """What the margin plot shows (:func:`analysis.plots.plot_margins`)."""
+    """What the margin plot shows (:func:`analysis.loop_plots.plot_margins`)."""
     balanced, _ = _sides(*_responses(dplant, dctrl, delay_samples, freq_hz))
     m = balanced.shape[1]
     S = balanced + 0.5 * np.eye(m)

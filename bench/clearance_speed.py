@@ -35,7 +35,7 @@ def _measure(kind: str, config: str | None) -> dict:
     points = clearance.clearance_points(cfg, n, 1)
     t0 = time.perf_counter()
     if workers > 1:
-        from tail_buffet_ros.study.run import study_client
+        from tail_buffet_ros.study.cluster import study_client
 
         with study_client("local", workers) as client:
             result = clearance.run_clearance(

@@ -39,7 +39,8 @@ def _measure(kind: str, config: str | None) -> dict:
     """``kind``: prepare:N, serial:N, workers1:N or workers2:N."""
     from tail_buffet_ros.config.study import parse_study_spec
     from tail_buffet_ros.config.tail import load_config
-    from tail_buffet_ros.study.run import prepare_inputs, run_study, study_client
+    from tail_buffet_ros.study.run import prepare_inputs, run_study
+    from tail_buffet_ros.study.cluster import study_client
 
     name, n = kind.split(":")
     study = parse_study_spec(_spec(int(n)))

@@ -107,7 +107,7 @@ def test_screening_on_the_study_engine_equals_the_serial_map(coarse):
     screening's own accuracy: its bound is found to 0.05 % (``SCREEN_TOLERANCE``), and each
     process's FE eigensolver starts from its own random vector, so the root-finder may stop a
     step apart (1e-6 measured)."""
-    from tail_buffet_ros.study.run import cluster_map, study_client
+    from tail_buffet_ros.study.cluster import cluster_map, study_client
 
     layouts = [Layout(2, 2, (0.05, 0.95), (0.0, 0.4)), Layout(2, 2, (0.4, 0.6), (0.0, 0.4))]
     kw = dict(max_added_mass=0.25, max_patches=12, mesh=None, n_verify=0)

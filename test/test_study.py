@@ -225,7 +225,8 @@ def test_the_same_figures_from_two_workers_one_worker_and_a_serial_loop(
 
     from tail_buffet_ros.cli.main import main
     from tail_buffet_ros.study.point import evaluate_point
-    from tail_buffet_ros.study.run import prepare_inputs, run_study, study_client
+    from tail_buffet_ros.study.run import prepare_inputs, run_study
+    from tail_buffet_ros.study.cluster import study_client
 
     raw = _spec(
         axes={"airspeed": {"values": [44.0, 56.0]}, "stiffness_scale": {"normal": [1.0, 0.05]}},
@@ -385,6 +386,7 @@ def test_ctrl_c_on_a_cluster_keeps_the_finished_rows_and_leaves_nothing_running(
     same cluster computes only the points not cached."""
 
     import tail_buffet_ros.study.run as run
+    from tail_buffet_ros.study import cluster
 
     # airspeeds of no other test: none of these points is cached yet
     study = parse_study_spec(_spec(axes={"airspeed": {"values": [45.5, 46.5, 47.5, 48.5]}}))
@@ -401,7 +403,7 @@ def test_ctrl_c_on_a_cluster_keeps_the_finished_rows_and_leaves_nothing_running(
     def points_on_the_scheduler(dask_scheduler) -> list[str]:
         return [str(k) for k in dask_scheduler.tasks if str(k).startswith("study-point-")]
 
-    with run.study_client("local", 1) as client:
+    with cluster.study_client("local", 1) as client:
         with pytest.raises(KeyboardInterrupt) as interrupt:
             run.run_study(study, study_config, tmp_path, client=client)
         # cancelled, not merely dropped: the traceback (held here) still holds the futures
@@ -424,11 +426,12 @@ def test_a_worker_lost_mid_study_costs_its_point_a_rerun_not_the_study(
     import signal
 
     import tail_buffet_ros.study.run as run
+    from tail_buffet_ros.study import cluster
     from tail_buffet_ros.study.point import evaluate_point
 
     study = parse_study_spec(_spec(axes={"airspeed": {"values": [44.0, 46.0, 48.0, 50.0]}}))
     real_save, killed = run._save_point, []
-    with run.study_client("local", 2) as client:
+    with cluster.study_client("local", 2) as client:
         pids = list(client.run(os.getpid).values())
 
         def kill_one_worker(key, row):
@@ -530,7 +533,7 @@ def test_clearance_on_two_workers_is_the_serial_one_and_a_studys_point(study_con
     from tail_buffet_ros.control_design.tail_design import control_problem, tuned_controller
     from tail_buffet_ros.control_design.uncertainty import ModelError
     from tail_buffet_ros.structure.modal import Structure
-    from tail_buffet_ros.study import clearance, run
+    from tail_buffet_ros.study import clearance, cluster
     from tail_buffet_ros.study.point import evaluate_point
 
     problem = control_problem(study_config)
@@ -540,7 +543,7 @@ def test_clearance_on_two_workers_is_the_serial_one_and_a_studys_point(study_con
     assert all(p.patch is not None for p in points[16:])
     assert clearance.clearance_points(study_config, 6, seed=3) == points
     serial = clearance.run_clearance(study_config, tuned.controller, points)
-    with run.study_client("local", 2) as client:
+    with cluster.study_client("local", 2) as client:
         parallel = clearance.run_clearance(
             study_config, tuned.controller, points, clearance.cluster_mapper(client)
         )

@@ -67,7 +67,7 @@ def run_clearance_command(args: argparse.Namespace) -> dict[str, Any]:
             print(f"clearance: {done} / {total} points", file=sys.stderr, flush=True)
 
     if args.workers > 1:
-        from ..study.run import study_client
+        from ..study.cluster import study_client
 
         with study_client("local", args.workers) as client:
             result = clearance.run_clearance(

@@ -168,7 +168,7 @@ def _run(args: argparse.Namespace) -> tuple[list, Any]:
         n_verify=args.verify,
     )
     if args.workers > 1:  # on the study engine: a local Dask cluster of that many workers
-        from ..study.run import cluster_map, study_client
+        from ..study.cluster import cluster_map, study_client
 
         with study_client("local", args.workers) as client:
             return layouts, run_study(

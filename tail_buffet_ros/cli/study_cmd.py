@@ -52,7 +52,8 @@ def run_study_command(args: argparse.Namespace) -> dict[str, Any]:
     """Run the study; results.csv, summary.json and plots in --out."""
     from ..config.study import load_study_spec
     from ..config.tail import load_config
-    from ..study.run import run_study, study_client, summarize
+    from ..study.run import run_study, summarize
+    from ..study.cluster import study_client
 
     if args.out is None:
         raise ValueError("study: --out DIR is required (results.csv, summary.json, plots)")

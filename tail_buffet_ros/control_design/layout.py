@@ -16,7 +16,7 @@ at most a fraction of the fin's, a patch count) are
    configured mesh, with the spillover plant of twice the modes.
 
 Layouts run through a ``map``: serial, or the study engine's over a Dask cluster
-(``study.run.cluster_map``, one BLAS thread per worker: :func:`one_blas_thread`).
+(``study.cluster.cluster_map``, one BLAS thread per worker: :func:`one_blas_thread`).
 """
 
 from __future__ import annotations

@@ -182,7 +182,7 @@ def cluster_mapper(client) -> Evaluator:
     order, the rest cancelled on Ctrl-C or an error."""
     import uuid
 
-    from .run import results_in_order
+    from .cluster import results_in_order
 
     def evaluate(config: TailConfig, controller, errors: list) -> Iterator[dict[str, Any]]:
         if not errors:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
 from ..config.tail import TailConfig
+from .arguments import add_export
 
 if TYPE_CHECKING:
     from ..aero.model import AeroModel
@@ -20,13 +21,7 @@ PLOT_ENTRIES = ((0, 0), (0, 1), (1, 0), (1, 1))
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``aero`` beyond the common ones."""
-    parser.add_argument(
-        "--export",
-        type=Path,
-        default=None,
-        metavar="FILE.npz",
-        help="write k, Q (DLM), A0, A1, A2, D, E, R, b_ref, V, q_dyn",
-    )
+    add_export(parser, "k, Q (DLM), A0, A1, A2, D, E, R, b_ref, V, q_dyn")
 
 
 def fit_study(model: AeroModel, max_lag: int) -> list[dict[str, Any]]:

@@ -3,8 +3,16 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from .. import interface
+
+
+def add_export(parser: argparse.ArgumentParser, contents: str, formats: str = "FILE.npz") -> None:
+    """``--export FILE``: a command's arrays (``contents``) written as ``formats``."""
+    parser.add_argument(
+        "--export", type=Path, default=None, metavar=formats, help=f"write {contents}"
+    )
 
 
 def namespace_argument(text: str) -> str:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
 from ..config.tail import TailConfig
+from .arguments import add_export
 
 if TYPE_CHECKING:
     from ..buffet.model import BuffetModel
@@ -17,13 +18,7 @@ log = logging.getLogger(__name__)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``buffet`` beyond the common ones."""
-    parser.add_argument(
-        "--export",
-        type=Path,
-        default=None,
-        metavar="FILE.npz",
-        help="write omega (rad/s), S_FF (target), points, A_w, B_w, C_w",
-    )
+    add_export(parser, "omega (rad/s), S_FF (target), points, A_w, B_w, C_w")
     parser.add_argument(
         "--export-psd",
         type=Path,

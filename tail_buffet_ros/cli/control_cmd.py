@@ -10,6 +10,7 @@ from typing import Any, TYPE_CHECKING
 
 from ..controllers import CONTROLLERS
 from ..config.tail import TailConfig
+from .arguments import add_export
 from ..metrics import reduction, three_sigma
 from ..quality import warn
 
@@ -48,13 +49,7 @@ def add_design_arguments(parser: argparse.ArgumentParser) -> None:
         help="with --out: sweep the robust design methods (reduction against disk margin, "
         "robust_methods.png; about a minute)",
     )
-    parser.add_argument(
-        "--export",
-        type=Path,
-        default=None,
-        metavar="FILE.npz|FILE.mat",
-        help="write the plant (A, B_u, B_w, C_y, C_A) and the controller",
-    )
+    add_export(parser, "the plant (A, B_u, B_w, C_y, C_A) and the controller", "FILE.npz|FILE.mat")
 
 
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:

@@ -153,6 +153,7 @@ class PlantNode(Node):
             self.pub_sensors.get_subscription_count() >= controller + recorder
             and self.pub_monitor.get_subscription_count() >= recorder
             and self.pub_clock.get_subscription_count() >= recorder
+            and (not recorder or self._commands_recorded())
         )
         if self._ready_at is None:
             if not ready and now - self.created < p.start_timeout_s:
@@ -170,6 +171,15 @@ class PlantNode(Node):
         self.sample_rate.restart()
         self._publish_sample()
         self.get_logger().info("started: sample 0 published")
+
+    def _commands_recorded(self) -> bool:
+        """Whether a recorder subscribes to the commands too, once a controller publishes them.
+        This node's writers cannot tell (the commands are the controller's), and the recorder
+        subscribes to a topic only when it sees a publisher of it: in about one run in ten here
+        it saw the controller's 2.6-2.9 s after the plant did, and lost the loop's first
+        seconds of commands (after a fault, the answers that showed the recovery)."""
+        topic = self.sub_command.topic_name
+        return self.count_publishers(topic) == 0 or self.count_subscribers(topic) >= 2
 
     # -- one sample ----------------------------------------------------------------------------
     def _publish_sample(self) -> None:

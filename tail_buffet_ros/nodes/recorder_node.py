@@ -4,8 +4,14 @@ Subscriptions are raw (the CDR bytes as they came off the wire: re-serialising a
 appended junk bytes here) and reliable (a best-effort recorder lost messages at 1 kHz). Each
 configured topic is subscribed when a publisher of it appears in the ROS graph (the channel
 records that publisher's offered QoS), with the type found there, so
-remapped topics and late publishers are recorded too. Log time is the DDS reception time (ns since
-the epoch); publish time is the sender's source timestamp. The file is finalised (summary
+remapped topics and late publishers are recorded too. Where every publisher found offers
+TRANSIENT_LOCAL (the suite's writers: ``runtime.QOS``), the subscription asks for it too and is
+sent the history they kept (``runtime.HISTORY_DEPTH`` samples of the data topics): a recorder
+started after the plant still records the run from its first sample (its queue is that deep
+at least, to take the history at once). A VOLATILE publisher among them (another program's)
+makes it VOLATILE: a TRANSIENT_LOCAL reader would match no such writer. Log time is the DDS
+reception time (ns since the epoch; for the history, when it came, after the fact); publish
+time is the sender's source timestamp. The file is finalised (summary
 written) on Ctrl-C and SIGTERM: ``close()`` runs on every way out of
 :func:`~tail_buffet_ros.nodes.runtime.run`. With ``bag_directory`` the output is a rosbag2 bag
 folder: ``<folder>/<folder name>_0.mcap`` and ``metadata.yaml``.
@@ -34,7 +40,7 @@ from .ros_env import prepare_environment
 
 prepare_environment()  # before any ROS import
 from rclpy.node import Node  # noqa: E402
-from rclpy.qos import QoSProfile  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
 from .. import interface  # noqa: E402
@@ -79,6 +85,22 @@ def qos_yaml(profiles: list[QoSProfile]) -> str:
         for q in profiles
     ]
     return yaml.safe_dump(rows, sort_keys=False)
+
+
+TRANSIENT_LOCAL = DurabilityPolicy.TRANSIENT_LOCAL
+
+
+def requested_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
+    """The recorder's QoS for a topic whose publishers offer ``offered``: reliable, ``depth``
+    deep; TRANSIENT_LOCAL (their kept history too, at least ``runtime.HISTORY_DEPTH`` deep to
+    take it at once) when every one of them offers it, else VOLATILE (a TRANSIENT_LOCAL reader
+    matches no VOLATILE writer)."""
+    late = bool(offered) and all(q.durability == TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(
+        depth=max(depth, runtime.HISTORY_DEPTH) if late else depth,
+        reliability=runtime.DATA_QOS.reliability,
+        durability=TRANSIENT_LOCAL if late else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _metadata(text: str) -> dict[str, str]:
@@ -144,11 +166,6 @@ class RecorderNode(Node):
                 f"parameter recorder_node.output = {p.output!r} is invalid; allowed: a writable "
                 f"file path ({err.strerror})"
             ) from err
-        self.qos = QoSProfile(
-            depth=p.depth,
-            reliability=runtime.DATA_QOS.reliability,
-            durability=runtime.DATA_QOS.durability,
-        )
         self.types: dict[str, tuple[str, str]] = {}  # topic -> (type, offered QoS)
         self.subscriptions_by_topic: dict[str, object] = {}
         self.pub_diag = runtime.publisher(self, interface.DIAGNOSTICS)
@@ -170,14 +187,16 @@ class RecorderNode(Node):
                 continue
             self.types[topic] = (type_name, qos_yaml(offered))
             self.log.add_channel(topic, type_name, self.types[topic][1])
+            qos = requested_qos(offered, self.params.depth)
             self.subscriptions_by_topic[topic] = self.create_subscription(
                 message_class(type_name),
                 topic,
                 lambda data, info, topic=topic: self._on_message(topic, data, info),
-                self.qos,
+                qos,
                 raw=True,
             )
-            self.get_logger().info(f"subscribed to {topic} ({type_name})")
+            durability = "transient local" if qos.durability == TRANSIENT_LOCAL else "volatile"
+            self.get_logger().info(f"subscribed to {topic} ({type_name}, {durability})")
 
     def poll(self) -> float:
         """Take every queued message of every topic; discovery and diagnostics when due; the

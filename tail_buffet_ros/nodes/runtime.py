@@ -43,8 +43,14 @@ from . import message_auth  # noqa: E402
 from .msg_convert import MessageRejected, sensors_wire, voltages_wire  # noqa: E402
 from .parameters import NO_KEY, ParameterError, node_help, wants_help  # noqa: E402
 
-#: Sensor samples, commands and the monitor: reliable (lockstep must not lose one), deep enough
-#: for bursts of a few hundred ms at 1 kHz.
+#: Samples of the data topics each writer keeps for a reader that joins late (TRANSIENT_LOCAL):
+#: a recorder started by hand after the plant still gets the run from sample 0 if it comes
+#: within this many samples (5 s at 1 kHz; its process alone takes 1-2 s to start).
+HISTORY_DEPTH = 5000
+
+#: Sensor samples, commands and the monitor, as a live reader takes them: reliable (lockstep
+#: must not lose one), deep enough for bursts of a few hundred ms at 1 kHz, VOLATILE (nothing
+#: published before it matched: no reader of the loop ever answers an old sample).
 DATA_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=500,
@@ -59,9 +65,27 @@ STATUS_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+#: What the suite's writers offer: the same, TRANSIENT_LOCAL, the data topics' last
+#: HISTORY_DEPTH samples kept. Only a reader asking for TRANSIENT_LOCAL (the recorder) is sent
+#: what came before it matched; a VOLATILE reader (the plant's and the controller's, every other
+#: reader here) matches these writers as before and gets only what follows.
+DATA_OFFERED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=HISTORY_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+STATUS_OFFERED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=STATUS_QOS.depth,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
 #: What the plant and the controller take from each other: reliable, and shallow, since an
 #: answer more than a few samples old is never applied: a flood then costs a bounded queue, and
-#: a paused node wakes up to a short backlog.
+#: a paused node wakes up to a short backlog. VOLATILE: a sample or command published before
+#: the reader matched (the writers keep HISTORY_DEPTH of them) is never handed to the loop.
 LOOP_INPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=32,
@@ -69,8 +93,8 @@ LOOP_INPUT_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: The QoS of each kind of topic of the suite interface (``interface.Topic.qos``).
-QOS = {"data": DATA_QOS, "status": STATUS_QOS}
+#: The QoS the suite's publishers offer, by kind of topic (``interface.Topic.qos``).
+QOS = {"data": DATA_OFFERED_QOS, "status": STATUS_OFFERED_QOS}
 
 
 def message_type(topic: interface.Topic) -> type:

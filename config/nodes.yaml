@@ -95,7 +95,7 @@ controller_node:
     # nodes (full names) allowed to call the control switch: a request from any other node (the client endpoint it came from says which) is refused; []: anyone
     control_callers: []
     # ramp the voltages in over this many answers on every way back from zeros (watchdog, re-synchronisation, activation, switch-on); 0: no ramp; 0 <= value <= 100000
-    ramp_in_periods: 20
+    ramp_in_periods: 50
 
 recorder_node:
   ros__parameters:

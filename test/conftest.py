@@ -87,27 +87,31 @@ def _isolated_cache(tmp_path_factory):
 
 
 _LOOP_RATE = []
+_AT_LOOP_RATE: list[str] = []  # the tests that ran at it
 
 
-@pytest.fixture(scope="session")
-def loop_rate(tmp_path_factory):
-    """The loop rate the realtime ROS tests run at (:func:`ros_helpers.sustained_rate`)."""
+@pytest.fixture
+def loop_rate(request, tmp_path_factory):
+    """The loop rate the realtime ROS tests run at (:func:`ros_helpers.sustained_rate`),
+    calibrated once per session."""
     from ros_helpers import sustained_rate
 
     if not _LOOP_RATE:
         _LOOP_RATE.append(sustained_rate(tmp_path_factory.mktemp("loop_rate")))
     rate = _LOOP_RATE[0]
     if not rate.healthy:
-        # A loop that misses its ticks at every rate cannot show what a fault does to it (one
-        # CI run here: 250 Hz with 53 % stale ticks); the report's last line says so.
-        pytest.skip(rate.describe())
+        # A loop that misses its ticks even at 100 Hz cannot show what a fault does to it, and
+        # a suite whose fault tests skip would be green without exercising them: fail.
+        pytest.fail(rate.describe())
+    _AT_LOOP_RATE.append(request.node.name)
     return rate
 
 
 def pytest_terminal_summary(terminalreporter):
-    """State the rate of the realtime tests (and why) at the end of the run."""
+    """State the rate of the realtime tests (and why) and which tests ran at it, last."""
     for rate in _LOOP_RATE:
-        terminalreporter.write_line(rate.describe())
+        names = ", ".join(_AT_LOOP_RATE)
+        terminalreporter.write_line(f"{rate.describe()}; {len(_AT_LOOP_RATE)} tests: {names}")
 
 
 def coarse_aero_yaml(path: Path, raw: dict, k_max: float = 4.0) -> Path:

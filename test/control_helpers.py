@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from tail_buffet_ros.control_design.plant import Plant
+from tail_buffet_ros.nodes.parameters import ControllerParameters
 
 RHO = 3e-11
 
@@ -55,7 +58,10 @@ def lockstep_loop(dplant, voltage_limit: float, n: int, command, draw):
     return z, V
 
 
-RAMP_IN = 20  # the controller node's ramp_in_periods default
+#: The controller node's ramp_in_periods default.
+RAMP_IN = next(
+    f.default for f in dataclasses.fields(ControllerParameters) if f.name == "ramp_in_periods"
+)
 
 
 def enabled_from(stepper, k_on: int, ramp: int = RAMP_IN):

@@ -3,12 +3,14 @@ another process on the suite's domain.
 
     python lifecycle_probe.py sequence NS
     python lifecycle_probe.py switch NS T:NAME [T:NAME ...]
+    python lifecycle_probe.py cycle NS SECONDS
 
 ``sequence``: every transition through the standard lifecycle services, an ``activate`` before
 ``configure`` first, with what the command topic did in each state and the answers to refused
 parameter changes; prints them as JSON. ``switch``: sets the ``controller`` parameter when the
 plant's /clock passes each time T (s), each after the previous switch took effect, until the
-last is set; prints the answers.
+last is set; prints the answers. ``cycle``: deactivate, SECONDS later activate; prints whether
+each succeeded and the wall times (``time.time_ns``) before each request was sent.
 """
 
 from __future__ import annotations
@@ -166,12 +168,27 @@ def switch(m: Manager, plan: list[str]) -> dict:
     return {"answers": answers}
 
 
+def cycle(m: Manager, seconds: float) -> dict:
+    """Deactivate, then activate ``seconds`` later (bounded: at most a minute)."""
+    out = {"deactivating_ns": time.time_ns()}
+    out["deactivate"] = m.transition(Transition.TRANSITION_DEACTIVATE)
+    m.spin_for(min(seconds, 60.0))
+    out["activating_ns"] = time.time_ns()
+    out["activate"] = m.transition(Transition.TRANSITION_ACTIVATE)
+    return out
+
+
 def main() -> None:
     command, namespace, *rest = sys.argv[1:]
     rclpy.init()
     try:
         m = Manager(namespace)
-        out = sequence(m) if command == "sequence" else switch(m, rest)
+        if command == "sequence":
+            out = sequence(m)
+        elif command == "cycle":
+            out = cycle(m, float(rest[0]))
+        else:
+            out = switch(m, rest)
         print(json.dumps(out))
     finally:
         rclpy.try_shutdown()

@@ -86,8 +86,9 @@ def probe(env: dict, *args: str, timeout: float = 60.0) -> dict:
 
 
 # -- the loop rate this machine sustains -------------------------------------------------------
-#: Rates tried, highest first: the default tail's 1 kHz, then divisors of it.
-RATES_HZ = (1000.0, 500.0, 250.0)
+#: Rates tried, highest first: the default tail's 1 kHz, then divisors of it, down to one any
+#: machine holds (100 Hz), so that the fault tests run everywhere.
+RATES_HZ = (1000.0, 500.0, 250.0, 100.0)
 #: A healthy loop: at most this fraction of stale ticks and of deadline misses in a short run
 #: (at 5 % and 2 %, a 500 Hz loop here answered 79.8 % of the last second after a paused plant).
 HEALTHY = {"stale_tick_fraction": 0.01, "deadline_miss_fraction": 0.005}
@@ -118,7 +119,7 @@ class LoopRate:
             f"{r:g} Hz: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()) for r, m in self.tries
         )
         if not self.healthy:
-            return f"realtime ROS fault tests skipped: no loop rate was healthy here ({tried})"
+            return f"realtime ROS fault tests failed: no loop rate was healthy here ({tried})"
         return f"realtime ROS tests run at {self.rate_hz:g} Hz ({tried})"
 
 

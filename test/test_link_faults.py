@@ -34,8 +34,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from control_helpers import RAMP_IN
 from netns import NetnsPair, delete_leftovers, list_namespaces, netns_available
-from ros_helpers import ros_env, stop
+from ros_helpers import ros_env, run_script, stop
 
 from tail_buffet_ros.analysis.replay import Recording, read_recording
 from tail_buffet_ros.config.tail import load_config
@@ -50,14 +51,22 @@ FAULT_S = 1.0  # how long it lasts
 RESUME_S = 0.1  # the controller answers again within this much after the fault
 BACKLOG_PERIODS = 20  # answers to samples older than the fault's end by this: a backlog
 MAX_BACKLOG = 2  # answers to such old samples tolerated after the fault
-# Control goes on to the end: of the samples of the last second, this fraction is answered
-# (the controller answers only the newest of the samples that queued up while it was busy, and
-# this two-core machine is shared: 90-99 % measured), and no run of unanswered ones lasts
-# longer than the controller's watchdog time (its watchdog_periods).
+# Control goes on to the end: of the samples of the last second, this fraction of the share the
+# same run answered in its steady second before the fault (the controller answers only the
+# newest of the samples that queued up while it was busy, and a shared machine drops some:
+# 90-99 % measured at 1 kHz), and no run of unanswered ones lasts longer than the controller's
+# watchdog time (its watchdog_periods) or twice the steady second's longest.
 ANSWERED_AT_END = 0.8
 MAX_GAP_AT_END_PERIODS = 50
 START_TIMEOUT_S = 60.0
-RESYNC_RAMP = 20  # the controller's resync_ramp_periods default
+LIFECYCLE_PROBE = Path(__file__).with_name("lifecycle_probe.py")
+# Bumpless after a fault (issue 26): the first answer out of the zeros within half the steady
+# loop's 99th-percentile one-sample step, the largest step of the RAMP_CHECK_S after it within
+# 1.5 times it (a ramp's largest of its ~RAMP_IN steps may exceed that percentile, as a
+# crossfade's does: test_lifecycle).
+OUT_OF_ZEROS = 0.5
+LARGEST_AFTER = 1.5
+RAMP_CHECK_S = 0.5
 
 # DDS over UDPv4 only: without this Fast DDS could move data through shared memory, which the
 # two namespaces share (/dev/shm), and a link cut would not cut it. The suite's own profile
@@ -178,6 +187,12 @@ class Run:
     zero_commands_ns: np.ndarray  # log times of all-zero commands
     limit: float
     max_command: float  # the largest |V| published on /tail/voltage_cmd
+    # Every command on /tail/voltage_cmd in the order the recorder got them (one publisher at
+    # a time: its publishing order): log times, stamps, voltages.
+    stream_log_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    stream_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    stream_V: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    faults: list[tuple[int, int]] = field(default_factory=list)  # all of the run's (wall ns)
 
     @property
     def sensor_stamps(self) -> np.ndarray:
@@ -221,19 +236,38 @@ class Run:
         s = np.unique(self.sensor_stamps)
         return s[(s >= s[-1] - 1_000_000_000) & (s <= s[-11])]
 
+    def _steady_second(self) -> np.ndarray:
+        """Stamps of the samples the recorder got in the second before the first fault, but
+        its last 0.1 s: the same run unfaulted."""
+        t0 = (self.faults or [(self.start_ns, self.end_ns)])[0][0]
+        s = self.rec.sensors
+        near = (s.log_ns > t0 - 1_100_000_000) & (s.log_ns < t0 - 100_000_000)
+        return np.unique(s.stamps_ns[near])
+
+    def _answered(self, stamps: np.ndarray) -> float:
+        return float(np.mean(np.isin(stamps, self.answers()[0]))) if stamps.size else 0.0
+
+    def _longest_unanswered_s(self, stamps: np.ndarray) -> float:
+        answered = stamps[np.isin(stamps, self.answers()[0])]
+        if not answered.size:
+            return float(stamps[-1] - stamps[0]) * 1e-9 if stamps.size else float("inf")
+        edges = np.concatenate(([stamps[0]], answered, [stamps[-1]]))
+        return float(np.max(np.diff(edges))) * 1e-9
+
     def answered_in_last_second(self) -> float:
         """Fraction of the samples of the last second answered by a command."""
-        last = self._last_second()
-        return float(np.mean(np.isin(last, self.answers()[0]))) if last.size else 0.0
+        return self._answered(self._last_second())
+
+    def answered_before_the_fault(self) -> float:
+        """Fraction of the samples of the steady second before the fault answered."""
+        return self._answered(self._steady_second())
 
     def longest_unanswered_in_last_second_s(self) -> float:
         """Plant time (s) of the longest stretch of the last second with no answered sample."""
-        last = self._last_second()
-        answered = last[np.isin(last, self.answers()[0])]
-        if not answered.size:
-            return float(last[-1] - last[0]) * 1e-9 if last.size else float("inf")
-        edges = np.concatenate(([last[0]], answered, [last[-1]]))
-        return float(np.max(np.diff(edges))) * 1e-9
+        return self._longest_unanswered_s(self._last_second())
+
+    def longest_unanswered_before_the_fault_s(self) -> float:
+        return self._longest_unanswered_s(self._steady_second())
 
     def status(
         self, node: str, key: str, before_ns: int | None = None, after_ns: int | None = None
@@ -252,12 +286,49 @@ class Run:
         """The largest |V| commanded (on the topic) or applied (the plant's monitor)."""
         return max(self.max_command, float(np.max(np.abs(self.rec.monitor.V))))
 
+    def bumpless(self, faults: list[tuple[int, int]]) -> list[dict[str, float]]:
+        """Per fault (start, end: wall ns; end before the first answer that can follow it):
+        the step out of the zeros (the first answer to a sample published after the fault,
+        from the zeros the plant applied or the watchdog published) and the largest one-sample
+        step of the answers in the RAMP_CHECK_S after it, each over the steady loop's: the
+        99th percentile of the one-sample steps between answers in the second before the
+        first fault. A step is the largest patch's change from one answer to the next, per
+        sample period between the samples they answer (the controller answers only the
+        newest of two samples that came together: one step over two periods)."""
+        answers = np.isin(self.stream_stamps_ns, self.sensor_stamps)
+        log, k, V = (
+            self.stream_log_ns[answers],
+            self.stream_stamps_ns[answers],
+            self.stream_V[answers],
+        )
+        periods = np.maximum(np.round(np.diff(k) * self.rate_hz * 1e-9), 1.0)
+        steps = np.abs(np.diff(V, axis=0)).max(axis=1) / periods  # steps[i]: into answer i + 1
+        t0 = faults[0][0]
+        steady = (log[1:] > t0 - 1_100_000_000) & (log[1:] < t0 - 100_000_000)
+        assert np.count_nonzero(steady) > self.rate_hz / 2, "no steady stretch before the fault"
+        normal = float(np.percentile(steps[steady], 99))
+        out = []
+        for _, end in faults:
+            after = np.flatnonzero(k >= self.first_sample_after(end))
+            assert after.size, "no answer after the fault"
+            i = after[0]
+            window = np.flatnonzero((log > log[i]) & (log <= log[i] + RAMP_CHECK_S * 1e9))
+            out.append(
+                {
+                    "out_of_zeros": float(np.abs(V[i]).max()) / normal,
+                    "largest_after": float(steps[window - 1].max()) / normal,
+                    "steady_p99_V": normal,
+                }
+            )
+        return out
+
     def summary(self) -> str:
         """The measured numbers, for assertion messages and the test report."""
         gap_ms = self.longest_unanswered_in_last_second_s() * 1e3
         return (
             f"resume {self.resume_delay_s():.3f} s, backlog {self.backlog()}, "
-            f"answered in the last second {self.answered_in_last_second():.3f} "
+            f"answered in the last second {self.answered_in_last_second():.3f} (before the "
+            f"fault {self.answered_before_the_fault():.3f}) "
             f"(longest stretch without {gap_ms:.0f} ms), "
             f"max |V| {self.max_abs_voltage():.1f} V"
         )
@@ -265,7 +336,7 @@ class Run:
 
 def _read_run(path: Path, start_ns: int, end_ns: int, limit: float, rate_hz: float) -> Run:
     (path.parent / "fault.json").write_text(json.dumps({"start_ns": start_ns, "end_ns": end_ns}))
-    statuses, zeros, peak = [], [], 0.0
+    statuses, zeros, peak, stream = [], [], 0.0, []
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, message, msg in reader.iter_decoded_messages(
@@ -276,7 +347,9 @@ def _read_run(path: Path, start_ns: int, end_ns: int, limit: float, rate_hz: flo
                     values = {kv.key: kv.value for kv in st.values}
                     statuses.append((message.log_time, st.name, values))
             elif len(msg.effort):
-                effort = np.abs(np.asarray(msg.effort))
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                stream.append((message.log_time, stamp, np.asarray(msg.effort, dtype=float)))
+                effort = np.abs(stream[-1][2])
                 peak = max(peak, float(effort.max()))
                 if not effort.any():
                     zeros.append(message.log_time)
@@ -289,6 +362,10 @@ def _read_run(path: Path, start_ns: int, end_ns: int, limit: float, rate_hz: flo
         zero_commands_ns=np.asarray(zeros, dtype=np.int64),
         limit=limit,
         max_command=peak,
+        stream_log_ns=np.array([t for t, _, _ in stream], dtype=np.int64),
+        stream_stamps_ns=np.array([k for _, k, _ in stream], dtype=np.int64),
+        stream_V=np.array([v for _, _, v in stream]),
+        faults=[(start_ns, end_ns)],
     )
 
 
@@ -367,26 +444,37 @@ def _faulted_run(
         nodes.start("plant_node", {**PLANT, "duration_s": duration_s}, env)
         nodes.wait_started()
         time.sleep(FAULT_AT_S)
-        start_ns, end_ns = fault(nodes, env)
+        faults = fault(nodes, env)
         nodes.finish()
     finally:
         nodes.cleanup()
-    return _read_run(out, start_ns, end_ns, limit, loop_rate.rate_hz)
+    faults = faults if isinstance(faults, list) else [faults]
+    run = _read_run(out, faults[-1][0], faults[-1][1], limit, loop_rate.rate_hz)
+    run.faults = faults
+    return run
 
 
-def _paused_run(tmp_path: Path, paused: str, limit: float, loop_rate) -> Run:
-    def pause(nodes: Nodes, env: dict) -> tuple[int, int]:
-        pid = nodes.procs[paused].pid
-        stop_ns = time.time_ns()
-        os.kill(pid, signal.SIGSTOP)
-        try:
-            time.sleep(FAULT_S)
-        finally:
-            cont_ns = time.time_ns()
-            os.kill(pid, signal.SIGCONT)
-        return stop_ns, cont_ns
+def _paused_run(
+    tmp_path: Path, paused: str, limit: float, loop_rate, pauses: int = 1, duration_s=DURATION_S
+) -> Run:
+    """``paused`` stopped (SIGSTOP) for FAULT_S, ``pauses`` times, FAULT_AT_S apart."""
 
-    return _faulted_run(tmp_path, pause, limit, loop_rate)
+    def pause(nodes: Nodes, env: dict) -> list[tuple[int, int]]:
+        pid, faults = nodes.procs[paused].pid, []
+        for n in range(pauses):
+            if n:
+                time.sleep(FAULT_AT_S)
+            stop_ns = time.time_ns()
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                time.sleep(FAULT_S)
+            finally:
+                cont_ns = time.time_ns()
+                os.kill(pid, signal.SIGCONT)
+            faults.append((stop_ns, cont_ns))
+        return faults
+
+    return _faulted_run(tmp_path, pause, limit, loop_rate, duration_s)
 
 
 def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loop_rate):
@@ -404,7 +492,7 @@ def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loo
     t_stop, t_end = run.first_sample_after(run.start_ns), run.first_sample_after(run.end_ns)
     stamps = m.stamps_ns[1:]
     steady = steps[(stamps > t_stop - 1_000_000_000) & (stamps < t_stop - 10 * dt_ns)]
-    ramp = steps[(stamps >= t_end - 5 * dt_ns) & (stamps <= t_end + (RESYNC_RAMP + 10) * dt_ns)]
+    ramp = steps[(stamps >= t_end - 5 * dt_ns) & (stamps <= t_end + (RAMP_IN + 10) * dt_ns)]
     normal = float(steady.max())
     print(f"applied-voltage steps: steady largest {normal:.0f} V (99th percentile "
           f"{np.percentile(steady, 99):.0f} V), after the pause {ramp.max():.0f} V")  # fmt: skip
@@ -412,23 +500,41 @@ def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loo
 
 
 def test_paused_plant_trips_the_watchdog_and_control_resumes(tmp_path, models, loop_rate):
-    run = _paused_run(tmp_path, "plant_node", models.control.voltage_limit, loop_rate)
-    # no sample while the plant was stopped; the controller put zeros on the command topic
-    s = run.rec.sensors
-    assert not np.any((s.log_ns > run.start_ns + 20_000_000) & (s.log_ns < run.end_ns))
-    zeros_in_pause = (run.zero_commands_ns > run.start_ns + 100_000_000) & (
-        run.zero_commands_ns < run.end_ns
+    """Three 1 s plant pauses in one run: each trips the watchdog (zeros on the command topic,
+    its diagnostics say so), and each time the samples return the voltages ramp in out of the
+    zeros (the measured fault: 0 -> 443 V and 0 -> 600 V in one sample)."""
+    run = _paused_run(
+        tmp_path, "plant_node", models.control.voltage_limit, loop_rate, pauses=3, duration_s=9.0
     )
-    assert np.count_nonzero(zeros_in_pause) >= loop_rate.samples(0.5 * FAULT_S), run.summary()
-    during = [
-        v["watchdog"]
-        for t, n, v in run.statuses
-        if n == "controller_node"
-        and "watchdog" in v
-        and run.start_ns < t < run.end_ns + 500_000_000
-    ]
-    assert "tripped" in during, during  # its diagnostics said so while the plant was stopped
+    assert len(run.faults) == 3
+    s = run.rec.sensors
+    for start, end in run.faults:
+        # no sample while the plant was stopped; the controller put zeros on the command topic
+        assert not np.any((s.log_ns > start + 20_000_000) & (s.log_ns < end))
+        zeros = (run.zero_commands_ns > start + 100_000_000) & (run.zero_commands_ns < end)
+        assert np.count_nonzero(zeros) >= loop_rate.samples(0.5 * FAULT_S), run.summary()
+        during = [
+            v["watchdog"]
+            for t, n, v in run.statuses
+            if n == "controller_node" and "watchdog" in v and start < t < end + 500_000_000
+        ]
+        assert "tripped" in during, during  # its diagnostics said so while the plant was stopped
     assert run.status("controller_node", "watchdog", after_ns=run.end_ns + 1_000_000_000) == "ok"
+    _check_recovery(run)
+
+
+def test_lifecycle_deactivate_and_activate_ramp_in(tmp_path, models, loop_rate):
+    """Deactivate the running controller through its lifecycle service, activate it 1 s later:
+    the voltages go to zero and come back ramped in, control to the end."""
+
+    def cycle(nodes: Nodes, env: dict) -> tuple[int, int]:
+        out = run_script(LIFECYCLE_PROBE, env, "cycle", "/tail", str(FAULT_S), timeout=120)
+        assert out["deactivate"] and out["activate"], out
+        return out["deactivating_ns"], out["activating_ns"]
+
+    run = _faulted_run(tmp_path, cycle, models.control.voltage_limit, loop_rate, 9.0)
+    inactive = (run.stream_log_ns > run.start_ns + 300_000_000) & (run.stream_log_ns < run.end_ns)
+    assert not np.any(run.stream_V[inactive]), "commands while inactive"  # the fault was real
     _check_recovery(run)
 
 
@@ -453,30 +559,63 @@ def test_a_restarted_controller_never_commands_beyond_the_rating(tmp_path, model
     assert run.commands_logged(run.start_ns + 20_000_000, run.end_ns) == 0  # the kill was real
     checks = {
         "within the voltage limit": run.max_abs_voltage() <= run.limit * (1 + 1e-12),
-        f"answered >= {ANSWERED_AT_END:g} of the last second": (
-            run.answered_in_last_second() >= ANSWERED_AT_END
-        ),
+        **_answered_as_before(run),
+        **_bumpless_checks(run),  # the new process ramps in from the zeros the plant applied
     }
     _assert_all(run, checks)
 
 
-def _check_recovery(run: Run, backlog: bool = False) -> None:
-    """After the fault: answers within RESUME_S, (optionally) no backlog, every sample of the
-    last second answered, never beyond the voltage limit; all checked, failures listed."""
-    max_gap_s = MAX_GAP_AT_END_PERIODS / run.rate_hz
+def _check_recovery(run: Run, backlog: bool = False, bumpless: bool = True) -> None:
+    """After the fault: answers within RESUME_S, (optionally) no backlog, the last second
+    answered as the same run's steady second before the fault was (``_answered_as_before``),
+    never beyond the voltage limit, and (``bumpless``) out of every fault's zeros without a
+    bump; all checked, failures listed."""
     checks = {
         f"resumed within {RESUME_S:g} s": run.resume_delay_s() <= RESUME_S,
-        f"answered >= {ANSWERED_AT_END:g} of the last second": (
-            run.answered_in_last_second() >= ANSWERED_AT_END
-        ),
-        f"no stretch of the last second > {max_gap_s:g} s unanswered": (
-            run.longest_unanswered_in_last_second_s() <= max_gap_s
-        ),
+        **_answered_as_before(run),
         "within the voltage limit": run.max_abs_voltage() <= run.limit * (1 + 1e-12),
     }
     if backlog:
         checks[f"backlog <= {MAX_BACKLOG}"] = run.backlog() <= MAX_BACKLOG
+    if bumpless:
+        checks.update(_bumpless_checks(run))
     _assert_all(run, checks)
+
+
+def _answered_as_before(run: Run) -> dict[str, bool]:
+    """Control goes on to the end as it went before the fault: of the last second's samples at
+    least ANSWERED_AT_END of the fraction the steady second before the fault had answered, and
+    no unanswered stretch longer than the watchdog time (MAX_GAP_AT_END_PERIODS) or, on a
+    loaded machine, twice the steady second's longest. Judged against the same run, not an
+    absolute health line, so that a slower or busier machine tests the same thing."""
+    before = run.answered_before_the_fault()
+    max_gap_s = max(
+        MAX_GAP_AT_END_PERIODS / run.rate_hz, 2 * run.longest_unanswered_before_the_fault_s()
+    )
+    return {
+        f"answered >= {ANSWERED_AT_END:g} x {before:.3f} of the last second": (
+            run.answered_in_last_second() >= ANSWERED_AT_END * before
+        ),
+        f"no stretch of the last second > {max_gap_s:g} s unanswered": (
+            run.longest_unanswered_in_last_second_s() <= max_gap_s
+        ),
+    }
+
+
+def _bumpless_checks(run: Run) -> dict[str, bool]:
+    """Each fault's step out of the zeros and the largest step after it (:meth:`Run.bumpless`)."""
+    checks = {}
+    for n, b in enumerate(run.bumpless(run.faults), 1):
+        p99 = b["steady_p99_V"]
+        print(f"fault {n}: out of the zeros {b['out_of_zeros']:.2f}, largest step after "
+              f"{b['largest_after']:.2f} x the steady p99 step {p99:.0f} V")  # fmt: skip
+        checks[f"fault {n} out of the zeros {b['out_of_zeros']:.2f} <= {OUT_OF_ZEROS:g} x p99"] = (
+            b["out_of_zeros"] <= OUT_OF_ZEROS
+        )
+        checks[f"fault {n} largest step {b['largest_after']:.2f} <= {LARGEST_AFTER:g} x p99"] = (
+            b["largest_after"] <= LARGEST_AFTER
+        )
+    return checks
 
 
 def _assert_all(run: Run, checks: dict[str, bool]) -> None:

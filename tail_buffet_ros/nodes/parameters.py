@@ -208,7 +208,7 @@ class ControllerParameters(LoopParameters):
         "node (the client endpoint it came from says which) is refused; []: anyone",
     )
     ramp_in_periods: int = param(
-        20,
+        50,
         "ramp the voltages in over this many answers on every way back from zeros (watchdog, "
         "re-synchronisation, activation, switch-on); 0: no ramp",
         lo=0,

@@ -86,6 +86,20 @@ def _isolated_cache(tmp_path_factory):
     mp.undo()
 
 
+@pytest.fixture(scope="session")
+def default_models():
+    """The default tail's config, its models and tuned controller built once into the
+    session's cache, where the node processes of a test find them (else each would build them:
+    a minute)."""
+    from tail_buffet_ros.config.tail import load_config
+    from tail_buffet_ros.simulation.sampled_tail import sampled_controller, sampled_plant
+
+    cfg = load_config(None)
+    problem, _ = sampled_plant(cfg)
+    sampled_controller(cfg, problem=problem)
+    return cfg
+
+
 _LOOP_RATE = []
 _AT_LOOP_RATE: list[str] = []  # the tests that ran at it
 

@@ -39,9 +39,7 @@ from netns import NetnsPair, delete_leftovers, list_namespaces, netns_available
 from ros_helpers import ros_env, run_script, stop
 
 from tail_buffet_ros.analysis.replay import Recording, read_recording
-from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.nodes.ros_env import LOOP_PROFILE
-from tail_buffet_ros.simulation.sampled_tail import sampled_controller, sampled_plant
 
 pytestmark = pytest.mark.slow
 
@@ -94,13 +92,9 @@ def udp_only_profile() -> str:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def models():
-    """The default tail's models, built once so the node processes find them in the session's
-    cache (else each would build them: a minute)."""
-    cfg = load_config(None)
-    problem, _ = sampled_plant(cfg)
-    sampled_controller(cfg, problem=problem)
-    return cfg
+def models(default_models):
+    """Built before the first node starts (:func:`conftest.default_models`)."""
+    return default_models
 
 
 # -- processes -----------------------------------------------------------------------------------

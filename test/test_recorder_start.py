@@ -32,7 +32,6 @@ from mcap_ros2.decoder import DecoderFactory
 from ros_helpers import ros_env, start_node, stop, wait_for_log
 
 from tail_buffet_ros.analysis.replay import read_recording
-from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.nodes import runtime
 
 pytestmark = pytest.mark.slow
@@ -44,15 +43,9 @@ HISTORY_AGE_S = 0.5
 
 
 @pytest.fixture(scope="module")
-def models():
-    """The default tail's models, built once so the node processes find them in the session's
-    cache (else each would build them: a minute)."""
-    from tail_buffet_ros.simulation.sampled_tail import sampled_controller, sampled_plant
-
-    cfg = load_config(None)
-    problem, _ = sampled_plant(cfg)
-    sampled_controller(cfg, problem=problem)
-    return cfg
+def models(default_models):
+    """Built before the first node starts (:func:`conftest.default_models`)."""
+    return default_models
 
 
 def test_the_qos_keeps_history_only_for_the_recorder():

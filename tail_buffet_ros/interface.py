@@ -78,6 +78,18 @@ NODES = (PLANT_NODE, CONTROLLER_NODE, RECORDER_NODE, FOXGLOVE_NODE)
 SUPERVISOR_NODE = "sil_supervisor"
 
 
+#: Durations the loop nodes report in their diagnostics (:func:`duration_key`): the plant's
+#: command round trip and tick lateness, the controller's compute time per answer.
+ROUND_TRIP, LATENESS, COMPUTE = "round_trip", "lateness", "compute"
+DURATION_STATS = ("p50", "p99", "max")
+
+
+def duration_key(name: str, stat: str, unit: str = "s") -> str:
+    """The diagnostics key of a duration's statistic (``round_trip_p99_s``; ``unit`` "ms": the
+    live view's field)."""
+    return f"{name}_{stat}_{unit}"
+
+
 #: Suffixes of the monitor channels: ``<point>.z`` (m), ``<patch>.V`` (V).
 DISPLACEMENT_SUFFIX, VOLTAGE_SUFFIX = ".z", ".V"
 

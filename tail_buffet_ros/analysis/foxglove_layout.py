@@ -18,7 +18,14 @@ from .. import interface
 
 #: Seconds of plant time the plots show, following the newest message.
 WINDOW_S = 5.0
-LATENCY_SERIES = ("round_trip_p50_ms", "round_trip_p99_ms", "compute_p99_ms")
+LATENCY_SERIES = tuple(
+    interface.duration_key(name, stat, "ms")
+    for name, stat in (
+        (interface.ROUND_TRIP, "p50"),
+        (interface.ROUND_TRIP, "p99"),
+        (interface.COMPUTE, "p99"),
+    )
+)
 
 
 def layout(cfg, namespaces: Sequence[str] = (interface.NAMESPACE,)):

@@ -653,7 +653,7 @@ class ControllerNode(LifecycleNode):
             "command_subscribers": self.pub_cmd.get_subscription_count(),
             "rate_hz": self.sample_rate.rate(self.counts["samples"]),
             **self.counts,
-            **self.compute.summary("compute"),
+            **self.compute.summary(interface.COMPUTE),
             "last_rejection": self.messages.last_rejection,
             "model_warnings": len(self.model_warnings),
             "switched_at_s": self.switched_at_s,

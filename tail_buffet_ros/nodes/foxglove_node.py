@@ -40,11 +40,12 @@ VIEW_QOS = QoSProfile(
 LATENCY_TOPIC = "loop_latency"
 #: (diagnostics key of a node, field of the latency channel): seconds there, ms here.
 LATENCY_FIELDS = {
-    (interface.PLANT_NODE, "round_trip_p50_s"): "round_trip_p50_ms",
-    (interface.PLANT_NODE, "round_trip_p99_s"): "round_trip_p99_ms",
-    (interface.PLANT_NODE, "round_trip_max_s"): "round_trip_max_ms",
-    (interface.CONTROLLER_NODE, "compute_p50_s"): "compute_p50_ms",
-    (interface.CONTROLLER_NODE, "compute_p99_s"): "compute_p99_ms",
+    (node, interface.duration_key(name, stat)): interface.duration_key(name, stat, "ms")
+    for node, name, stats in (
+        (interface.PLANT_NODE, interface.ROUND_TRIP, ("p50", "p99", "max")),
+        (interface.CONTROLLER_NODE, interface.COMPUTE, ("p50", "p99")),
+    )
+    for stat in stats
 }
 LATENCY_SCHEMA = {
     "type": "object",

@@ -345,8 +345,10 @@ class PlantNode(Node):
             "scheduling": getattr(self, "scheduling", "starting"),
             **c,
             **{f"recent {k}": v for k, v in recent.items()},
-            **self.round_trip.summary("round_trip"),
-            **(self.lateness.summary("lateness") if self.params.mode == "realtime" else {}),
+            **self.round_trip.summary(interface.ROUND_TRIP),
+            **(
+                self.lateness.summary(interface.LATENESS) if self.params.mode == "realtime" else {}
+            ),
             "last_rejection": self.messages.last_rejection,
             "model_warnings": len(self.model_warnings),
         }

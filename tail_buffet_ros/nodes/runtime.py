@@ -436,12 +436,12 @@ class Durations:
         return self.LOWEST * 10.0 ** ((i - 0.5) / self.PER_DECADE)
 
     def summary(self, prefix: str) -> dict[str, float]:
-        """p50 and p99 of the values, their max, keys ``prefix_p50_s`` ...; NaN before the
-        first value."""
+        """p50 and p99 of the values, their max, keyed ``interface.duration_key(prefix, ...)``;
+        NaN before the first value."""
+        values = (self.quantile(0.5), self.quantile(0.99), self._max if self._n else math.nan)
         return {
-            f"{prefix}_p50_s": self.quantile(0.5),
-            f"{prefix}_p99_s": self.quantile(0.99),
-            f"{prefix}_max_s": self._max if self._n else math.nan,
+            interface.duration_key(prefix, stat): v
+            for stat, v in zip(interface.DURATION_STATS, values)
         }
 
 

@@ -42,8 +42,7 @@ from .tail_design import (
     spillover_check,
     tuned_controller,
 )
-from .synthesis import design
-from .tuning import tune
+from .tuning import open_loop_rms, tune
 
 log = logging.getLogger(__name__)
 
@@ -203,7 +202,7 @@ class Verified:
 def _lqr_bound(cfg: TailConfig, problem) -> float | None:
     c = cfg.control
     evaluate = design_evaluation(cfg)
-    rms_open = evaluate(problem.plant, design(problem.plant, "off", 1.0)).rms_A
+    rms_open = open_loop_rms(problem.plant, evaluate)
     tuned = tune(
         problem.plant,
         "lqr",

@@ -26,7 +26,7 @@ import numpy as np
 
 from .synthesis import design
 from .controller import RobustWeights
-from .tuning import Tuned
+from .tuning import Tuned, open_loop_rms
 
 #: Each family's knob values.
 KNOBS = {
@@ -51,7 +51,7 @@ def compare(config, problem, check) -> list[dict[str, Any]]:
     c, plant = config.control, problem.plant
     evaluate, margins = design_evaluation(config), design_margins(config)
     sampling = design_sampling(config)
-    rms_open = evaluate(plant, design(plant, "off", 1.0)).rms_A
+    rms_open = open_loop_rms(plant, evaluate)
     shipped = robust_weights(config, problem)
     big = check.spillover_problem()
 

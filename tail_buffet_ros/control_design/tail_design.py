@@ -20,14 +20,14 @@ from ..quality import warn
 from .sampled_loop import SampledEvaluation
 from .margins import SampledMargins, gain_db
 from ..structure.modal import Structure
-from .performance import close_loop, delay_margin, statistics
+from .performance import close_loop, delay_margin
 from .plant import Plant, build_plant
 from ..controllers import controller_kind
 from .requirements import RequirementCheck
 from .synthesis import design
 from .controller import Controller, RobustWeights, Sampling
 from .budgets import spend_budgets
-from .tuning import Tuned, hold_to, tune
+from .tuning import Tuned, hold_to, open_loop_rms, tune
 from .uncertainty import config_errors, parameter_directions
 
 log = logging.getLogger(__name__)
@@ -53,7 +53,7 @@ def control_problem(
     aero = build_aero_model(config, n_modes=n_modes, structure=structure)
     buffet = build_buffet_model(config)
     plant = build_plant(aero, buffet)
-    rms_open = statistics(close_loop(plant, design(plant, "off", 1.0))).rms_A
+    rms_open = open_loop_rms(plant)
     return ControlProblem(aero=aero, buffet=buffet, plant=plant, rms_open=rms_open)
 
 
@@ -159,16 +159,15 @@ def tuned_controller(
     c = config.control
     name = name or c.controller
     evaluate = design_evaluation(config)
-    off = design(problem.plant, "off", 1.0)
     if not controller_kind(name).weighted:  # nothing to tune
         ctrl = design(problem.plant, name, 1.0)
-        st, rms_open = evaluate(problem.plant, ctrl), evaluate(problem.plant, off).rms_A
+        st, rms_open = evaluate(problem.plant, ctrl), open_loop_rms(problem.plant, evaluate)
         return Tuned(ctrl, st, reduction(rms_open, st.rms_A), rms_open=rms_open)
     key = design_key(config, problem, name)
     margins = design_margins(config)
 
     def build() -> Tuned:
-        rms_open = evaluate(problem.plant, off).rms_A
+        rms_open = open_loop_rms(problem.plant, evaluate)
         kw = dict(
             hsv_tolerance=c.lqg_hsv_tolerance,
             evaluate=evaluate,
@@ -343,7 +342,7 @@ def spillover_check(
         big = dataclasses.replace(big, plant=io(big.plant))
     evaluate = design_evaluation(config)
     st = evaluate(big.plant, tuned.controller)
-    rms_open = evaluate(big.plant, design(big.plant, "off", 1.0)).rms_A
+    rms_open = open_loop_rms(big.plant, evaluate)
     lam = loop_eigenvalues(config, big.plant, tuned.controller)
     if not st.stable:
         warn(

@@ -41,6 +41,11 @@ def continuous(plant: Plant, controller: Controller) -> Statistics:
     return statistics(close_loop(plant, controller))
 
 
+def open_loop_rms(plant: Plant, evaluate: Evaluate = continuous) -> float:
+    """rms of z_A without control as ``evaluate`` judges it: the baseline of every reduction."""
+    return evaluate(plant, design(plant, "off", 1.0)).rms_A
+
+
 @dataclass(frozen=True)
 class TradeoffPoint:
     """One design of the sweep."""

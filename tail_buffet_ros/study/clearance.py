@@ -126,7 +126,7 @@ class _Models:
 
 def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     """The figures (:data:`POINT_FIGURES`) of ``controller`` at the model error ``error``."""
-    from ..control_design.synthesis import design
+    from ..control_design.tuning import open_loop_rms
     from ..control_design.tail_design import design_evaluation, design_margins
     from ..control_design.uncertainty import perturbed_plant
     from ..metrics import reduction
@@ -140,7 +140,7 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     row: dict[str, Any] = {"stable": bool(radius < 1), "spectral_radius": radius}
     if radius < 1:
         st = evaluate(plant, controller)
-        rms_open = evaluate(plant, design(plant, "off", 1.0)).rms_A
+        rms_open = open_loop_rms(plant, evaluate)
         dm = margins.disk_margins(plant, controller, output=False).input_simultaneous
         row.update(
             reduction_pct=100 * reduction(rms_open, st.rms_A),

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..config.tail import TailConfig
-from ..control_design.tuning import Tuned
+from ..control_design.tuning import Tuned, open_loop_rms
 from ..structure.fe_model import FEModel
 
 
@@ -183,7 +183,6 @@ def _figures(
     compare: bool,
 ) -> dict[str, Any]:
     from ..aero.aeroelastic import divergence_speed, stability_sweep
-    from ..control_design.synthesis import design
     from ..control_design.tail_design import (
         control_problem,
         design_evaluation,
@@ -210,7 +209,7 @@ def _figures(
     )
     V_div = divergence_speed(a.modal, a.table.Q0, cfg.aero.air_density)
     evaluate = design_evaluation(cfg)
-    rms_open = evaluate(problem.plant, design(problem.plant, "off", 1.0)).rms_A
+    rms_open = open_loop_rms(problem.plant, evaluate)
 
     def redesigned() -> Tuned:
         # The design cache is keyed by the config, which holds neither the stiffness scale nor

@@ -94,8 +94,8 @@ controller_node:
     control_service: true
     # nodes (full names) allowed to call the control switch: a request from any other node (the client endpoint it came from says which) is refused; []: anyone
     control_callers: []
-    # ramp the voltages in over this many answers on every way back from zeros (watchdog, re-synchronisation, activation, switch-on); 0: no ramp; 0 <= value <= 100000
-    ramp_in_periods: 50
+    # ramp the voltages in over this long (s, in answers at the sample rate) on every way back from zeros (watchdog, re-synchronisation, activation, switch-on); 0: no ramp; 0 <= value <= 10
+    ramp_in_s: 0.15
 
 recorder_node:
   ros__parameters:

@@ -58,10 +58,11 @@ def lockstep_loop(dplant, voltage_limit: float, n: int, command, draw):
     return z, V
 
 
-#: The controller node's ramp_in_periods default.
-RAMP_IN = next(
-    f.default for f in dataclasses.fields(ControllerParameters) if f.name == "ramp_in_periods"
+#: The controller node's ramp_in_s default.
+RAMP_IN_S = next(
+    f.default for f in dataclasses.fields(ControllerParameters) if f.name == "ramp_in_s"
 )
+RAMP_IN = round(RAMP_IN_S * 1000.0)  # its answers at the default tail's 1 kHz
 
 
 def enabled_from(stepper, k_on: int, ramp: int = RAMP_IN):

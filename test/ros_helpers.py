@@ -114,6 +114,19 @@ class LoopRate:
     def sil_args(self) -> list[str]:
         return config_args(self.tail_config)
 
+    def node_params(self) -> dict[str, object]:
+        """The loop nodes' parameters at this rate, scheduled as ``tail-buffet sil`` schedules
+        them (SCHED_FIFO where permitted): the loop the calibration measured. At normal
+        priority beside two busy processes the watchdog test's loop skipped 11 % of its
+        samples at a rate the calibration, under SCHED_FIFO, had found healthy."""
+        from tail_buffet_ros.cli.sil_cmd import DEFAULT_PRIORITY
+        from tail_buffet_ros.nodes.ros_env import fifo_permitted
+
+        return {
+            "tail_config": self.tail_config,
+            "sched_priority": DEFAULT_PRIORITY * fifo_permitted(),
+        }
+
     def describe(self) -> str:
         tried = "; ".join(
             f"{r:g} Hz: " + ", ".join(f"{k} {v:.3g}" for k, v in m.items()) for r, m in self.tries

@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from control_helpers import RAMP_IN
+from control_helpers import RAMP_IN_S
 from netns import NetnsPair, delete_leftovers, list_namespaces, netns_available
 from ros_helpers import ros_env, run_script, stop
 
@@ -60,7 +60,7 @@ START_TIMEOUT_S = 60.0
 LIFECYCLE_PROBE = Path(__file__).with_name("lifecycle_probe.py")
 # Bumpless after a fault (issue 26): the first answer out of the zeros within half the steady
 # loop's 99th-percentile one-sample step, the largest step of the RAMP_CHECK_S after it within
-# 1.5 times it (a ramp's largest of its ~RAMP_IN steps may exceed that percentile, as a
+# 1.5 times it (a ramp's largest of its steps may exceed that percentile, as a
 # crossfade's does: test_lifecycle).
 OUT_OF_ZEROS = 0.5
 LARGEST_AFTER = 1.5
@@ -112,12 +112,12 @@ class Nodes:
     """The recorder, controller and plant of one run, started in that order, and their logs."""
 
     out: Path
-    tail_config: str  # the loop nodes' (``loop_rate``)
+    loop_params: dict  # the loop nodes' (``loop_rate.node_params``)
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def start(self, name: str, params: dict, env: dict, prefix: list[str] | None = None) -> None:
         if name != "recorder_node":
-            params = {"tail_config": self.tail_config, **params}
+            params = {**self.loop_params, **params}
         log = open(self.out / f"{name}.log", "w")
         with log:
             self.procs[name] = subprocess.Popen(
@@ -381,7 +381,7 @@ def test_link_cut_between_namespaces(tmp_path, models, loop_rate):
     profile = tmp_path / "udpv4_only.xml"
     profile.write_text(udp_only_profile())
     env = _namespace_env(profile)
-    nodes, pair = Nodes(tmp_path, loop_rate.tail_config), NetnsPair.create()
+    nodes, pair = Nodes(tmp_path, loop_rate.node_params()), NetnsPair.create()
     out = tmp_path / "run.mcap"
     try:
         side = {name: pair.command(ns, []) for name, ns in (("a", "a"), ("b", "b"))}
@@ -430,7 +430,7 @@ def _faulted_run(
     """A run of ``duration_s`` on one machine with ``fault(nodes, env)`` at FAULT_AT_S; it
     returns the fault's (start, end) wall times in ns."""
     env = ros_env()
-    nodes = Nodes(tmp_path, loop_rate.tail_config)
+    nodes = Nodes(tmp_path, loop_rate.node_params())
     out = tmp_path / "run.mcap"
     try:
         nodes.start("recorder_node", {"output": str(out)}, env)
@@ -486,7 +486,10 @@ def test_paused_controller_answers_only_the_newest_samples(tmp_path, models, loo
     t_stop, t_end = run.first_sample_after(run.start_ns), run.first_sample_after(run.end_ns)
     stamps = m.stamps_ns[1:]
     steady = steps[(stamps > t_stop - 1_000_000_000) & (stamps < t_stop - 10 * dt_ns)]
-    ramp = steps[(stamps >= t_end - 5 * dt_ns) & (stamps <= t_end + (RAMP_IN + 10) * dt_ns)]
+    ramp = steps[
+        (stamps >= t_end - 5 * dt_ns)
+        & (stamps <= t_end + (round(RAMP_IN_S * run.rate_hz) + 10) * dt_ns)
+    ]
     normal = float(steady.max())
     print(f"applied-voltage steps: steady largest {normal:.0f} V (99th percentile "
           f"{np.percentile(steady, 99):.0f} V), after the pause {ramp.max():.0f} V")  # fmt: skip

@@ -37,7 +37,7 @@ sample of a backlog.
 
 Every way back from zero voltages ramps in (bumpless): after a watchdog trip, a
 re-synchronisation, an activation (a new process too) and a switch-on, the output is scaled by
-j / (N + 1) on the j-th answer, N = ``ramp_in_periods`` (:meth:`ControllerNode._ramp_in`). The
+j / (N + 1) on the j-th answer, N = ``ramp_in_s`` in samples (:meth:`ControllerNode._ramp_in`). The
 one exception is the plant's first sample (stamp 0): the plant starts from rest, so there is
 nothing to ramp from, and a run from its start equals the offline loop sample for sample.
 """
@@ -307,7 +307,8 @@ class ControllerNode(LifecycleNode):
         self.pending: list[tuple[bytes, dict]] = []  # samples taken (raw, info), not handled
         self.stepped: tuple[int, np.ndarray] | None = None  # the last sample stepped, answer
         self.answered_key: int | None = None  # the stamp of the last answer published
-        self.ramp_left = 0  # answers of the output ramp still to go (_ramp_in)
+        self.ramp_n = round(p.ramp_in_s / self.dt)  # answers of a ramp (_ramp_in)
+        self.ramp_left = 0  # answers of the output ramp still to go
         self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
         self.last_command = None
         self.switched_at_s: float | None = None  # plant time of the last run-time switch
@@ -416,10 +417,10 @@ class ControllerNode(LifecycleNode):
         )
 
     def _ramp_in(self) -> None:
-        """Ramp the output in from zeros over the next ``ramp_in_periods`` answers: the
+        """Ramp the output in from zeros over the next ``ramp_in_s`` of answers: the
         voltages the plant applied were zeros (its command hold after a gap, the watchdog's,
         control off, this node inactive or not yet started)."""
-        self.ramp_left = self.params.ramp_in_periods
+        self.ramp_left = self.ramp_n
 
     def _command(self, key: int, y: np.ndarray) -> np.ndarray:
         """The voltages answering sample ``key`` (zeros while control is off or stopping)."""
@@ -435,7 +436,7 @@ class ControllerNode(LifecycleNode):
             return self._limited(self.zeros)
         scale = 1.0
         if self.ramp_left > 0:  # bumpless: the plant applied zeros before
-            ramp = self.params.ramp_in_periods
+            ramp = self.ramp_n
             scale = (ramp - self.ramp_left + 1) / (ramp + 1)  # advanced per answer (_answer)
         command, limited = self.switcher.command(y, scale)
         self.counts["clamped_commands"] += int(limited)

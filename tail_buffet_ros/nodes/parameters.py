@@ -207,12 +207,12 @@ class ControllerParameters(LoopParameters):
         "nodes (full names) allowed to call the control switch: a request from any other "
         "node (the client endpoint it came from says which) is refused; []: anyone",
     )
-    ramp_in_periods: int = param(
-        50,
-        "ramp the voltages in over this many answers on every way back from zeros (watchdog, "
-        "re-synchronisation, activation, switch-on); 0: no ramp",
+    ramp_in_s: float = param(
+        0.15,
+        "ramp the voltages in over this long (s, in answers at the sample rate) on every way "
+        "back from zeros (watchdog, re-synchronisation, activation, switch-on); 0: no ramp",
         lo=0,
-        hi=100_000,
+        hi=10,
     )
 
 

@@ -76,6 +76,18 @@ class Attacker:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
+    def await_diagnostics(self, timeout_s: float = 15.0) -> None:
+        """Until a status of every node publishing /diagnostics on this domain has come in
+        (bounded): discovery between two processes here takes up to 3 s in about half of
+        the starts (Fast DDS's participant announcements), and a report that heard only the
+        plant's was once all a test got."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            nodes = {i.node_name for i in self.node.get_publishers_info_by_topic("/diagnostics")}
+            if nodes and nodes <= set(self.diagnostics):
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+
     def wait_for_samples(self, timeout_s: float = 30.0) -> None:
         end = time.monotonic() + timeout_s
         while self.newest is None and time.monotonic() < end:
@@ -198,6 +210,7 @@ def main() -> None:
         out = idle_client(a, float(args.args[0]))
     else:
         out = switch(a, args.args[0] == "true")
+    a.await_diagnostics()
     out["diagnostics"] = a.diagnostics
     out["max_applied_V"] = a.max_applied
     out["forged_applied"] = a.forged_applied

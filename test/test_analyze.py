@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from tail_buffet_ros.analysis import replay
+from tail_buffet_ros.analysis.recording import read_recording
 from tail_buffet_ros.cli.main import main
 from tail_buffet_ros.exceptions import DataFileError
 from tail_buffet_ros.io.mcap_log import McapLog
@@ -171,7 +172,7 @@ def recording(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def summary(recording):
-    return replay.analyze(replay.read_recording(recording), SETTLE).summary
+    return replay.analyze(read_recording(recording), SETTLE).summary
 
 
 def test_rms_reduction_and_voltages(summary):
@@ -244,7 +245,7 @@ def test_diagnostics_and_metadata(summary):
 
 
 def test_switch_time_override(recording):
-    s = replay.analyze(replay.read_recording(recording), SETTLE, switch_s=3.0).summary
+    s = replay.analyze(read_recording(recording), SETTLE, switch_s=3.0).summary
     assert s["switch_time_s"] == 3.0
     # Open [1, 3) s and closed [4, 10) s still hold one amplitude each (20 and 60 periods).
     assert s["rms_open"] == pytest.approx(math.sqrt(A1**2 / 2 + SIGMA**2), rel=0.01)
@@ -255,7 +256,7 @@ def test_open_loop_only_short_record(tmp_path, caplog):
     path = tmp_path / "short.mcap"
     write_recording(path, n=1400)  # no metadata; ends before the switch
     with caplog.at_level(logging.WARNING):
-        s = replay.analyze(replay.read_recording(path), SETTLE).summary
+        s = replay.analyze(read_recording(path), SETTLE).summary
     assert s["rate_hz"] == RATE  # from the stamps' median step of exactly 1 ms
     assert s["switch_time_s"] is None and s["rms_closed"] is None
     assert s["rms_open"] is None and s["reduction_pct"] is None  # 0.4 s after settling
@@ -275,7 +276,7 @@ def test_recording_without_controller(tmp_path):
         log.write("/tail/sensors", serialize_message(sensors_message(SENSORS, z[:4], t[k])), k)
         log.write("/tail/monitor", serialize_message(_monitor(z[k], np.zeros(9), t[k])), k)
     log.close()
-    s = replay.analyze(replay.read_recording(path), SETTLE).summary
+    s = replay.analyze(read_recording(path), SETTLE).summary
     assert s["rms_open"] == pytest.approx(math.sqrt(A1**2 / 2 + SIGMA**2), rel=0.01)  # 15 periods
     assert s["lost_commands"] == 2500 - replay.END_MARGIN_SAMPLES
     assert s["latency_p50_s"] is None and s["answered_samples"] == 0
@@ -287,7 +288,7 @@ def test_cut_recording_uses_what_precedes(recording, tmp_path, caplog):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(0.6 * len(data))])  # as if the recorder were killed
     with caplog.at_level(logging.WARNING):
-        s = replay.analyze(replay.read_recording(cut), SETTLE).summary
+        s = replay.analyze(read_recording(cut), SETTLE).summary
     assert "ends early" in caplog.text
     assert 0 < s["n_samples"] < N
 
@@ -319,11 +320,11 @@ def test_cli_rejects_a_non_mcap_file(tmp_path, capsys):
 
 def test_missing_file_and_missing_monitor(tmp_path):
     with pytest.raises(DataFileError, match="no such recording file"):
-        replay.read_recording(tmp_path / "absent.mcap")
+        read_recording(tmp_path / "absent.mcap")
     path = tmp_path / "sensors_only.mcap"
     log = McapLog(path)
     log.add_channel("/tail/sensors", "sensor_msgs/msg/JointState")
     log.write("/tail/sensors", serialize_message(sensors_message(SENSORS, np.zeros(4), 0.0)), 1)
     log.close()
     with pytest.raises(DataFileError, match=f"{path}: no topic /tail/monitor"):
-        replay.read_recording(path)
+        read_recording(path)

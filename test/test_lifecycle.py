@@ -15,7 +15,7 @@ import pytest
 from control_helpers import lockstep_loop
 from ros_helpers import ros_env, run_script, start_node, stop
 
-from tail_buffet_ros.analysis.replay import read_recording
+from tail_buffet_ros.analysis.recording import read_recording
 from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.simulation.integrate import SwitchingController, white_noise
 from tail_buffet_ros.simulation.sampled_tail import (

@@ -38,7 +38,7 @@ from control_helpers import RAMP_IN_S
 from netns import NetnsPair, delete_leftovers, list_namespaces, netns_available
 from ros_helpers import ros_env, run_script, stop
 
-from tail_buffet_ros.analysis.replay import Recording, read_recording
+from tail_buffet_ros.analysis.recording import Recording, read_recording
 from tail_buffet_ros.nodes.ros_env import LOOP_PROFILE
 
 pytestmark = pytest.mark.slow

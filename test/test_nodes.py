@@ -21,7 +21,7 @@ from mcap_ros2.reader import read_ros2_messages
 from control_helpers import enabled_from, lockstep_loop
 from ros_helpers import probe, ros_env, start_node, stop, wait_for_log
 
-from tail_buffet_ros.analysis.replay import read_recording
+from tail_buffet_ros.analysis.recording import read_recording
 from tail_buffet_ros.config.tail import load_config
 from tail_buffet_ros.simulation.windowed import WindowedLoop
 from tail_buffet_ros.simulation.integrate import ControllerStepper, simulate, white_noise

@@ -31,7 +31,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from ros_helpers import ros_env, start_node, stop, wait_for_log
 
-from tail_buffet_ros.analysis.replay import read_recording
+from tail_buffet_ros.analysis.recording import read_recording
 from tail_buffet_ros.nodes import runtime
 
 pytestmark = pytest.mark.slow

@@ -50,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_analyze(args: argparse.Namespace) -> dict[str, Any]:
     """Read and analyse the recording; plots in ``--out``."""
-    from ..analysis.replay import analyze, read_recording
+    from ..analysis.replay import analyze
+    from ..analysis.recording import read_recording
 
     settle = args.settle if args.settle is not None else args.tail.simulation.settle_s
     if args.tails:
@@ -69,7 +70,8 @@ def analyze_tails(
     """A twin-tail recording: each fin's analysis (``fins``; plots in ``out``/<fin>) and how
     the first two fins' responses correlate (``inter_fin``, ``inter_fin.png``)."""
     from ..analysis.loop_plots import plot_inter_fin
-    from ..analysis.replay import analyze, inter_fin, read_recording
+    from ..analysis.replay import analyze, inter_fin
+    from ..analysis.recording import read_recording
 
     results = {n: analyze(read_recording(mcap, f"/{n}"), settle, switch) for n in tails}
     first, second = (results[n] for n in tails[:2])

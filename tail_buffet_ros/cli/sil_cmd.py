@@ -177,7 +177,8 @@ def _check(args: argparse.Namespace) -> None:
 
 def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     """Warm the cache, run the nodes, analyse the recording."""
-    from ..analysis.replay import analyze, read_recording
+    from ..analysis.replay import analyze
+    from ..analysis.recording import read_recording
     from ..nodes.message_auth import write_key
     from ..simulation.sampled_tail import sampled_controller, sampled_plant
     from .analyze_cmd import replay_plots

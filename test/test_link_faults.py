@@ -178,15 +178,23 @@ class Run:
     start_ns: int
     end_ns: int
     statuses: list[tuple[int, str, dict[str, str]]]  # (log time, node, values)
-    zero_commands_ns: np.ndarray  # log times of all-zero commands
     limit: float
-    max_command: float  # the largest |V| published on /tail/voltage_cmd
     # Every command on /tail/voltage_cmd in the order the recorder got them (one publisher at
     # a time: its publishing order): log times, stamps, voltages.
-    stream_log_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    stream_stamps_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    stream_V: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    stream_log_ns: np.ndarray
+    stream_stamps_ns: np.ndarray
+    stream_V: np.ndarray
     faults: list[tuple[int, int]] = field(default_factory=list)  # all of the run's (wall ns)
+
+    @property
+    def zero_commands_ns(self) -> np.ndarray:
+        """Log times of the all-zero commands."""
+        return self.stream_log_ns[~self.stream_V.any(axis=1)]
+
+    @property
+    def max_command(self) -> float:
+        """The largest |V| published on /tail/voltage_cmd."""
+        return float(np.abs(self.stream_V).max(initial=0.0))
 
     @property
     def sensor_stamps(self) -> np.ndarray:
@@ -330,7 +338,7 @@ class Run:
 
 def _read_run(path: Path, start_ns: int, end_ns: int, limit: float, rate_hz: float) -> Run:
     (path.parent / "fault.json").write_text(json.dumps({"start_ns": start_ns, "end_ns": end_ns}))
-    statuses, zeros, peak, stream = [], [], 0.0, []
+    statuses, stream = [], []
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _, channel, message, msg in reader.iter_decoded_messages(
@@ -343,19 +351,13 @@ def _read_run(path: Path, start_ns: int, end_ns: int, limit: float, rate_hz: flo
             elif len(msg.effort):
                 stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                 stream.append((message.log_time, stamp, np.asarray(msg.effort, dtype=float)))
-                effort = np.abs(stream[-1][2])
-                peak = max(peak, float(effort.max()))
-                if not effort.any():
-                    zeros.append(message.log_time)
     return Run(
         rec=read_recording(path),
         rate_hz=rate_hz,
         start_ns=start_ns,
         end_ns=end_ns,
         statuses=statuses,
-        zero_commands_ns=np.asarray(zeros, dtype=np.int64),
         limit=limit,
-        max_command=peak,
         stream_log_ns=np.array([t for t, _, _ in stream], dtype=np.int64),
         stream_stamps_ns=np.array([k for _, k, _ in stream], dtype=np.int64),
         stream_V=np.array([v for _, _, v in stream]),

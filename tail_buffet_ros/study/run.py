@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import logging
 import math
@@ -60,6 +61,14 @@ class StudyInputs:
     base: TailConfig
     fe: FEModel
     fixed: Tuned | None
+
+    @functools.cached_property
+    def base_key_parts(self) -> tuple[str, str]:
+        """The base config and its measured load (the file's digest, "" for a synthetic one)
+        as a point's key takes them: once for all the points, not a config dump and a file
+        read per point."""
+        b = self.base
+        return sections_text(b), "" if b.buffet.source != "file" else file_digest(b.buffet.file)
 
 
 @dataclass
@@ -110,9 +119,7 @@ def point_key(inputs: StudyInputs, study: StudySpec, point: dict[str, float]) ->
         "spillover": study.spillover,
         "compare_redesign": study.compare_redesign,
     }
-    base = inputs.base
-    load = "" if base.buffet.source != "file" else file_digest(base.buffet.file)
-    return cache.key("study-point", sections_text(base), load, json.dumps(options, sort_keys=True))
+    return cache.key("study-point", *inputs.base_key_parts, json.dumps(options, sort_keys=True))
 
 
 def result_columns(config: TailConfig, study: StudySpec) -> list[str]:

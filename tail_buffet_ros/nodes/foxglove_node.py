@@ -42,7 +42,7 @@ LATENCY_TOPIC = "loop_latency"
 LATENCY_FIELDS = {
     (node, interface.duration_key(name, stat)): interface.duration_key(name, stat, "ms")
     for node, name, stats in (
-        (interface.PLANT_NODE, interface.ROUND_TRIP, ("p50", "p99", "max")),
+        (interface.PLANT_NODE, interface.ROUND_TRIP, interface.DURATION_STATS),
         (interface.CONTROLLER_NODE, interface.COMPUTE, ("p50", "p99")),
     )
     for stat in stats

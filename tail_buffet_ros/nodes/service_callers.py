@@ -15,12 +15,14 @@ Hand-written: rclpy offers no caller identity for a service request.
 
 from __future__ import annotations
 
+import collections
 import time
 
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.service_introspection import ServiceIntrospectionState
 from service_msgs.msg import ServiceEventInfo
+
+from .runtime import Waiter
 
 #: Longest wait for the event of a request just taken (it comes from this process: ~1 ms).
 EVENT_WAIT_S = 0.5
@@ -34,10 +36,14 @@ class ServiceCallers:
         name = service.service_name
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         service.configure_introspection(node.get_clock(), qos, ServiceIntrospectionState.METADATA)
+        self.received: collections.deque = collections.deque(maxlen=100)  # events not matched
         self.events = node.create_subscription(
-            service.srv_type.Event, f"{name}/_service_event", lambda _: None, qos
+            service.srv_type.Event,
+            f"{name}/_service_event",
+            lambda m: self.received.append(m),
+            qos,
         )
-        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+        self._waiter = Waiter(node, [self.events])  # its own: no nested service callbacks
         # The client's endpoints of this service in the graph (the DDS mangled topic names).
         self.endpoint_topics = (f"rq{name}Request", f"rr{name}Reply")
 
@@ -64,21 +70,15 @@ class ServiceCallers:
         """The client GUID of the first REQUEST_RECEIVED event with this sequence number (the
         requests are taken one at a time, each publishing its event as it is taken)."""
         deadline = time.monotonic() + EVENT_WAIT_S
-        sub = self.events
         while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, False)
-            if taken is not None:
-                info = taken[0].info
+            while self.received:
+                info = self.received.popleft().info
                 if (
                     info.event_type == ServiceEventInfo.REQUEST_RECEIVED
                     and info.sequence_number == sequence_number
                 ):
                     return bytes(int(b) for b in info.client_gid)
-                continue
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            self._wait_set.clear_entities()
-            self._wait_set.add_subscription(sub.handle)
-            self._wait_set.wait(int(min(left, 0.05) * 1e9))
+            self._waiter.wait(min(left, 0.05))

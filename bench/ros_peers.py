@@ -20,7 +20,8 @@ import json
 import signal
 import time
 
-from tail_buffet_ros.nodes.runtime import DATA_QOS, Durations  # sets the ROS environment first
+from tail_buffet_ros.nodes.runtime import DATA_QOS  # sets the ROS environment first
+from tail_buffet_ros.nodes.loop_health import Durations
 
 import rclpy
 from rclpy.duration import Duration

@@ -37,9 +37,12 @@ sample of a backlog.
 
 Every way back from zero voltages ramps in (bumpless): after a watchdog trip, a
 re-synchronisation, an activation (a new process too) and a switch-on, the output is scaled by
-j / (N + 1) on the j-th answer, N = ``ramp_in_s`` in samples (:meth:`ControllerNode._ramp_in`). The
-one exception is the plant's first sample (stamp 0): the plant starts from rest, so there is
-nothing to ramp from, and a run from its start equals the offline loop sample for sample.
+j / (N + 1) on the j-th answer, N = ``ramp_in_s`` in samples. The one exception is the plant's
+first sample (stamp 0): the plant starts from rest, so there is nothing to ramp from, and a run
+from its start equals the offline loop sample for sample.
+
+What decides each command (the rules above) is :class:`command_loop.CommandLoop`, which imports
+no ROS; this node decodes the messages, publishes its answers and is the ROS around it.
 """
 
 from __future__ import annotations
@@ -47,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-import threading
 import time
 import traceback
 
@@ -65,14 +67,10 @@ from std_srvs.srv import SetBool  # noqa: E402
 
 from ..config.tail import load_config  # noqa: E402
 from ..exceptions import ConfigError, DataFileError  # noqa: E402
-from ..quality import collected  # noqa: E402
-from ..simulation.integrate import SwitchingController  # noqa: E402
 from .. import interface  # noqa: E402
-from ..simulation.sampled_tail import (  # noqa: E402
-    sampled_controller,
-    voltage_limiter,
-)
-from . import message_auth, runtime, sample_sync  # noqa: E402
+from ..simulation.sampled_tail import sampled_controller, voltage_limiter  # noqa: E402
+from . import message_auth, runtime  # noqa: E402
+from .command_loop import CommandLoop  # noqa: E402
 from .service_callers import ServiceCallers  # noqa: E402
 
 from .parameters import (  # noqa: E402
@@ -94,25 +92,6 @@ TRANSITION_LABELS = {
 #: What may change while the node is configured; every other parameter is read by configure.
 RUNTIME_PARAMETERS = ("controller",)
 
-#: The controller's counters (its diagnostics).
-COUNTERS = (
-    "samples",
-    "commands",
-    "repeated_samples",
-    "skipped_samples",
-    "late_samples",
-    "lost_samples",
-    "discontinuous_samples",
-    "resyncs",
-    "rejected_samples",
-    "unauthenticated_samples",
-    "refused_requests",
-    "clamped_commands",
-    "watchdog_trips",
-    "zero_commands",
-    "controller_switches",
-)
-
 
 def _problem_and_controller(cfg, name: str | None):
     """The control problem of ``cfg`` (kept for run-time switches) and the sampled design."""
@@ -131,11 +110,8 @@ class ControllerNode(LifecycleNode):
         self.params = declare(self, ControllerParameters)
         self.loop_ready = False  # configured: models, topics and loop state exist
         self.answering = False  # active: samples are answered
-        self.stopping = False  # deactivating: answers are zeros
-        self.switch_error = ""
         self.configure_error: Exception | None = None
         self.model_warnings: list[str] = []
-        self.next_design: tuple | None = None  # (name, tuned, dctrl) loaded, not yet switched to
         self.pub_diag = runtime.publisher(self, interface.DIAGNOSTICS)
         self._due = {"diagnostics": 0.0}
         # An unavailable transition raises in rclpy's service callback: answered as refused.
@@ -163,8 +139,8 @@ class ControllerNode(LifecycleNode):
             )
             self.cfg = load_config(None if p.tail_config == DEFAULT_TAIL else p.tail_config)
             ch = interface.channels(self.cfg)
-            self._load_controller(p, self.cfg)
-            self._init_loop_state(p, len(ch.patches))
+            self._load_controller(p, self.cfg, len(ch.patches))
+            self._init_housekeeping(p)
             self._connect(p, ch)
         except (ConfigError, DataFileError) as err:
             self.configure_error = err
@@ -176,10 +152,11 @@ class ControllerNode(LifecycleNode):
             raise
         self.loop_ready = True
         self._rebuild_waiter()
+        loop = self.loop
         self.get_logger().info(
-            f"configured: {self.name} ({self.dctrl.Ad.shape[0]} states, rho {self.rho:.3g}), "
-            f"control {'on' if self.enabled else 'off'} when active, watchdog "
-            f"{self.watchdog_s * 1e3:g} ms"
+            f"configured: {loop.name} ({loop.dctrl.Ad.shape[0]} states, rho {loop.rho:.3g}), "
+            f"control {'on' if loop.enabled else 'off'} when active, watchdog "
+            f"{loop.watchdog_s * 1e3:g} ms"
         )
         return SUCCESS
 
@@ -187,13 +164,9 @@ class ControllerNode(LifecycleNode):
         """Answer samples from now on, the controller from rest."""
         runtime.drain(self.sensor_sub)  # what came while inactive is past its use
         self.pending = []
-        self.switcher.restart()
-        self.last_sample, self.tripped = None, False
-        self._ramp_in()  # the plant applied zeros while this node was silent (or not there)
-        self.get_logger().info(f"active: answering sensor samples ({self.name})")
+        self.loop.activate()  # from rest, ramped in: the plant applied zeros meanwhile
+        self.get_logger().info(f"active: answering sensor samples ({self.loop.name})")
         self._due_diagnostics_now()
-        if self.next_design is not None:
-            self._switch_to_next(None)
         self.answering = True
         return super().on_activate(state)  # enables the command publisher
 
@@ -273,50 +246,36 @@ class ControllerNode(LifecycleNode):
 
     # -- models and loop -------------------------------------------------------------------------
 
-    def _load_controller(self, p: ControllerParameters, cfg) -> None:
-        """The tuned, sampled controller and the limiter of everything this node publishes."""
+    def _load_controller(self, p: ControllerParameters, cfg, n_patches: int) -> None:
+        """The tuned, sampled controller in its answering loop, with the limiter of everything
+        this node publishes."""
         self.get_logger().info("loading the tuned controller (cached)")
         self.problem, tuned, dctrl = runtime.load_models(
             self, _problem_and_controller, cfg, self._design_name(p.controller)
         )
-        self.name, self.rho = tuned.controller.name, tuned.controller.rho
+        self.dt = 1.0 / cfg.simulation.rate_hz
         # Actuator safety is not the plant's job: every command this node publishes, the
         # watchdog's zeros too, goes through this one limiter.
-        self.limiter = voltage_limiter(cfg)
-        self.switcher = SwitchingController(dctrl, self.limiter, p.switch_ramp_periods)
-        self.dt = 1.0 / cfg.simulation.rate_hz
-
-    @property
-    def dctrl(self):
-        return self.switcher.dctrl
+        self.loop = CommandLoop(
+            tuned.controller.name,
+            tuned.controller.rho,
+            dctrl,
+            voltage_limiter(cfg),
+            p,
+            self.dt,
+            n_patches,
+            self.get_logger(),
+            on_switch=self._due_diagnostics_now,
+        )
 
     def _design_name(self, controller: str) -> str | None:
         return None if controller == "config" else controller
 
-    def _init_loop_state(self, p: ControllerParameters, n_patches: int) -> None:
-        """Switch, watchdog, synchronisation and counters before the first sample."""
-        self.zeros = np.zeros(n_patches)
-        self.enabled = p.enabled
-        self.watchdog_s = p.watchdog_periods * self.dt
-        self.tripped = False
-        self.last_sample: float | None = None  # the watchdog arms at the first sample
-        self.compute = runtime.Durations()
-        self.counts = dict.fromkeys(COUNTERS, 0)
-        self.sync = sample_sync.SampleSync(int(round(self.dt * 1e9)), p.max_gap_periods)
-        self.freshness = sample_sync.Freshness(p.max_gap_periods * self.dt)
+    def _init_housekeeping(self, p: ControllerParameters) -> None:
+        """What the node checks between waits: the watchdog 5 times per timeout, zeros at the
+        sample rate while it is tripped, diagnostics."""
         self.pending: list[tuple[bytes, dict]] = []  # samples taken (raw, info), not handled
-        self.stepped: tuple[int, np.ndarray] | None = None  # the last sample stepped, answer
-        self.answered_key: int | None = None  # the stamp of the last answer published
-        self.ramp_n = round(p.ramp_in_s / self.dt)  # answers of a ramp (_ramp_in)
-        self.ramp_left = 0  # answers of the output ramp still to go
-        self.enable_at_ns = None if p.enable_at_s < 0 else int(round(p.enable_at_s * 1e9))
-        self.last_command = None
-        self.switched_at_s: float | None = None  # plant time of the last run-time switch
-        self.sample_rate = runtime.RateMeter()
-        self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
-        # Housekeeping, checked between waits: the watchdog 5 times per timeout, zeros at the
-        # sample rate while it is tripped, diagnostics.
-        self.check_period = max(self.dt, self.watchdog_s / 5)
+        self.check_period = max(self.dt, self.loop.watchdog_s / 5)
         self._due.update(watchdog=0.0, zeros=0.0)
 
     def _connect(self, p: ControllerParameters, ch: interface.Channels) -> None:
@@ -329,7 +288,6 @@ class ControllerNode(LifecycleNode):
         self.messages = runtime.LoopMessages(
             self, p.auth_key_file, ch.sensors, ch.patches, sends=message_auth.COMMAND
         )
-        self.session: str | None = None  # the plant run of the samples answered
         self.sensor_sub = runtime.loop_input(self, interface.SENSORS, self._on_sample)
         if p.control_service:
             self.enable_service = self.create_service(
@@ -342,105 +300,32 @@ class ControllerNode(LifecycleNode):
         self.pending.append((data, info))  # handled in _answer: see there
 
     def _answer(self) -> None:
-        """Answer what arrived since the last wait: every valid sample steps the controller
-        state in stamp order (a backlog after a pause too, so the state has seen all the data),
-        but only the newest is answered (``skipped_samples``: the others are past their use),
-        and only if it is not late (``late_samples``, :class:`sample_sync.Freshness`)."""
+        """Hand what arrived since the last wait to the loop (:meth:`CommandLoop.answer`:
+        which samples step the controller, which one is answered) and publish its answer."""
         batch, self.pending = self.pending, []
         start, wall_ns = time.monotonic(), time.time_ns()
-        answer, repeat = None, False
+        answer = self.loop.answer(self._decoded(batch), start, wall_ns)
+        if answer is None:
+            return
+        key, command, session = answer
+        self.pub_cmd.publish(self.messages.encode(command, *divmod(key, 10**9), session))
+        self.loop.compute.add(time.monotonic() - start)
+
+    def _decoded(self, batch: list[tuple[bytes, dict]]):
+        """The valid samples of ``batch`` as (stamp ns, velocities, session, source time ns):
+        what fails decoding or authentication is counted by ``LoopMessages.receive``."""
+        counts = self.loop.counts
         for data, info in batch:
-            received = self.messages.receive(data, self.counts)
+            received = self.messages.receive(data, counts)
             if received is None:
                 continue
             sec, nanosec, y, session = received
             key = sec * 10**9 + nanosec
             if key < 0:
-                self.counts["rejected_samples"] += 1
+                counts["rejected_samples"] += 1
                 self.messages.last_rejection = f"stamp {key * 1e-9:g} s is before plant time 0"
                 continue
-            if self.session not in (None, session) and not self.sync.quiet(start):
-                action, lost = sample_sync.DISCONTINUOUS, 0  # another run's sample, replayed
-            else:
-                action, lost = self.sync.classify(key, start)
-            if action == sample_sync.REPEAT:  # the lockstep plant re-sent an unanswered one
-                self.counts["repeated_samples"] += 1
-                repeat = True
-                continue
-            if action == sample_sync.DISCONTINUOUS:
-                self.counts["discontinuous_samples"] += 1
-                continue
-            if action == sample_sync.RESYNC:
-                self._resync(key)
-            self.counts["lost_samples"] += lost
-            self.counts["samples"] += 1
-            self.session = session
-            self.stepped = (key, self._command(key, y))
-            source_ns = info.get("source_timestamp") or wall_ns
-            if self.freshness.late((wall_ns - source_ns) * 1e-9, start):
-                self.counts["late_samples"] += 1  # stepped, but its answer would come too late
-                continue
-            if answer is not None:  # a newer sample supersedes it
-                self.counts["skipped_samples"] += 1
-            answer, repeat = self.stepped, False
-        if answer is None and repeat and self.stepped and self.stepped[0] != self.answered_key:
-            answer = self.stepped  # re-sent (lockstep) after it came late: answered now
-        if answer is not None:
-            key, command = answer
-            self.answered_key = key
-            self.last_command = self.messages.encode(  # kept for a repeat
-                command, *divmod(key, 10**9), self.session
-            )
-            # The resync ramp counts answers: the backlog after a pause (32 samples, stepped
-            # but not answered) used it up, and the first answer went from 0 V to 600 V.
-            self.ramp_left = max(0, self.ramp_left - 1)
-        elif not repeat or self.last_command is None:
-            return
-        self.last_sample = start
-        if self.tripped:
-            self.tripped = False
-            self.get_logger().info("sensor samples are back: watchdog cleared")
-        self.pub_cmd.publish(self.last_command)
-        self.counts["commands"] += 1
-        self.compute.add(time.monotonic() - start)
-
-    def _resync(self, key: int) -> None:
-        """A new timeline (link back, plant restarted, controller resumed): the controller
-        state from rest, its output ramped in over ``resync_ramp_periods`` samples."""
-        self.counts["resyncs"] += 1
-        self.limiter.reset()  # the plant applied zeros during the gap
-        self.switcher.restart()
-        self._ramp_in()
-        self.get_logger().info(
-            f"sample stamps re-synchronised at plant time {key * 1e-9:g} s: controller state "
-            "from rest"
-        )
-
-    def _ramp_in(self) -> None:
-        """Ramp the output in from zeros over the next ``ramp_in_s`` of answers: the
-        voltages the plant applied were zeros (its command hold after a gap, the watchdog's,
-        control off, this node inactive or not yet started)."""
-        self.ramp_left = self.ramp_n
-
-    def _command(self, key: int, y: np.ndarray) -> np.ndarray:
-        """The voltages answering sample ``key`` (zeros while control is off or stopping)."""
-        if self.next_design is not None:  # loaded beside the loop: switched at this sample
-            self._switch_to_next(key)
-        if not self.enabled and self.enable_at_ns is not None and key >= self.enable_at_ns:
-            self.enabled, self.enable_at_ns = True, None
-            self._ramp_in()
-            self.get_logger().info(f"control on at plant time {key * 1e-9:g} s ({self.name})")
-        if key == 0:
-            self.ramp_left = 0  # the plant's first sample: it starts from rest
-        if self.stopping or not self.enabled:
-            return self._limited(self.zeros)
-        scale = 1.0
-        if self.ramp_left > 0:  # bumpless: the plant applied zeros before
-            ramp = self.ramp_n
-            scale = (ramp - self.ramp_left + 1) / (ramp + 1)  # advanced per answer (_answer)
-        command, limited = self.switcher.command(y, scale)
-        self.counts["clamped_commands"] += int(limited)
-        return command
+            yield key, y, session, info.get("source_timestamp")
 
     # -- run-time switching -----------------------------------------------------------------
 
@@ -475,55 +360,10 @@ class ControllerNode(LifecycleNode):
         return SetParametersResult(successful=False, reason=reason)
 
     def _load_next(self, controller: str) -> str | None:
-        """Start loading the design ``controller`` from the cache in a thread (the loop runs
-        on; the switch happens at the first sample after it is loaded); why not, if it can't."""
-        from ..controllers import OUTPUT_CONTROLLER_NAMES
-        from ..control_design.tail_design import design_ready
-
+        """Start loading the design ``controller`` beside the loop (:meth:`CommandLoop.
+        load_next`); why not, if it can't."""
         name = self._design_name(controller) or self.cfg.control.controller
-        if not design_ready(self.cfg, self.problem, name):
-            ready = [n for n in OUTPUT_CONTROLLER_NAMES if design_ready(self.cfg, self.problem, n)]
-            return (
-                f"controller {name!r} has no cached design for this tail (tune it first: "
-                f"tail-buffet design --controller {name}); cached: {', '.join(ready)}"
-            )
-
-        def load() -> None:
-            try:
-                with collected() as warned:
-                    tuned, dctrl = sampled_controller(self.cfg, name, self.problem)
-            except Exception as err:  # noqa: BLE001 - reported, the running one stays
-                self.switch_error = f"controller {name!r} could not be loaded: {err}"
-                self.get_logger().error(self.switch_error)
-                return
-            for message in warned:
-                self.get_logger().warning(message)
-            self.next_design = (tuned, dctrl)
-
-        self.switch_error = ""
-        threading.Thread(target=load, name=f"load-{name}", daemon=True).start()
-        return None
-
-    def _switch_to_next(self, key: int | None) -> None:
-        """The loaded design runs from this sample (``key``; None: at activation): crossfaded
-        in while control is on, else from rest."""
-        (tuned, dctrl), self.next_design = self.next_design, None
-        before = self.name
-        self.switcher.switch(dctrl)
-        if key is None or not self.enabled:
-            self.switcher.restart()
-        self.name, self.rho = tuned.controller.name, tuned.controller.rho
-        self.counts["controller_switches"] += 1
-        if key is not None:
-            self.switched_at_s = key * 1e-9
-        how = (
-            f"crossfaded over {self.switcher.ramp} samples"
-            if self.switcher.switching
-            else "from rest"
-        )
-        at = "at activation" if key is None else f"at plant time {key * 1e-9:g} s"
-        self.get_logger().info(f"controller {before} -> {self.name} {at} ({how})")
-        self._due_diagnostics_now()
+        return self.loop.load_next(self.cfg, self.problem, name)
 
     def _ramp_down(self) -> None:
         """Zero voltages within the rating before going silent: the samples that come are
@@ -532,33 +372,28 @@ class ControllerNode(LifecycleNode):
         watchdog timeout)."""
         if not self.loop_ready:
             return
-        step = self.limiter.max_step
-        left = float(np.max(np.abs(self.limiter.previous)))
+        loop, limiter = self.loop, self.loop.limiter
+        step = limiter.max_step
+        left = float(np.max(np.abs(limiter.previous)))
         n = 1 if not math.isfinite(step) else math.ceil(left / step) + 1
-        deadline = time.monotonic() + n * self.dt + self.watchdog_s
+        deadline = time.monotonic() + n * self.dt + loop.watchdog_s
         samples_only = runtime.Waiter(self, [self.sensor_sub])  # no nested transitions
-        self.stopping = True
+        loop.stopping = True
         try:
             while time.monotonic() < deadline:
-                sent = self.counts["commands"] + self.counts["zero_commands"]
+                sent = loop.counts["commands"] + loop.counts["zero_commands"]
                 samples_only.wait(self.dt)
                 if self.pending:
                     self._answer()
-                if self.counts["commands"] + self.counts["zero_commands"] == sent:
+                if loop.counts["commands"] + loop.counts["zero_commands"] == sent:
                     self._publish_zeros()
-                if not np.any(self.limiter.previous):
+                if not np.any(limiter.previous):
                     break
         finally:
-            self.stopping = False
+            loop.stopping = False
 
     def _due_diagnostics_now(self) -> None:
         self._due["diagnostics"] = 0.0
-
-    def _limited(self, V: np.ndarray) -> np.ndarray:
-        """``V`` through the limiter (zeros: at once, or at the slew rate when limited)."""
-        out = self.limiter.apply(V)
-        self.counts["clamped_commands"] += int(np.any(out != V))
-        return out
 
     def poll(self) -> float:
         """Wait for samples and requests until the next housekeeping; do it when due."""
@@ -571,7 +406,7 @@ class ControllerNode(LifecycleNode):
                 self._publish_diagnostics()
             return 0.0
         due = min(self._due["watchdog"], self._due["diagnostics"])
-        if self.tripped:
+        if self.loop.tripped:
             due = min(due, self._due["zeros"])
         self.waiter.wait(min(due - now, 0.05))
         if self.pending:
@@ -579,8 +414,9 @@ class ControllerNode(LifecycleNode):
         now = time.monotonic()
         if now >= self._due["watchdog"]:
             self._due["watchdog"] = now + self.check_period
-            self._watchdog()
-        if self.tripped and now >= self._due["zeros"]:
+            if self.loop.watchdog(now):
+                self._publish_diagnostics()
+        if self.loop.tripped and now >= self._due["zeros"]:
             self._due["zeros"] = now + self.dt
             self._publish_zeros()
         if now >= self._due["diagnostics"]:
@@ -588,39 +424,23 @@ class ControllerNode(LifecycleNode):
             self._publish_diagnostics()
         return 0.0
 
-    def _watchdog(self) -> None:
-        if self.last_sample is None or time.monotonic() - self.last_sample <= self.watchdog_s:
-            return
-        if not self.tripped:
-            self.tripped = True
-            self._ramp_in()  # from the zeros it publishes when samples return
-            self.counts["watchdog_trips"] += 1
-            self.get_logger().warning(
-                f"no sensor sample for {self.watchdog_s * 1e3:g} ms: voltages set to zero"
-            )
-            self._publish_diagnostics()
-
     def _publish_zeros(self) -> None:
         sec, nanosec = divmod(self.get_clock().now().nanoseconds, 1_000_000_000)
-        zeros = self._limited(self.zeros)
+        zeros = self.loop.zero_command()
         # Signed like every command (they answer no sample: the plant counts them stale).
-        self.pub_cmd.publish(self.messages.encode(zeros, sec, nanosec, self.session or ""))
-        self.counts["zero_commands"] += 1
+        self.pub_cmd.publish(self.messages.encode(zeros, sec, nanosec, self.loop.session or ""))
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
         refusal = self._refusal()
         if refusal:
-            self.counts["refused_requests"] += 1
+            self.loop.counts["refused_requests"] += 1
             response.success = False
             response.message = refusal
             self.get_logger().warning(response.message)
             return response
-        if request.data != self.enabled:
-            self.switcher.restart()  # start (or stop) from rest
-            self._ramp_in()
-        self.enabled = bool(request.data)
+        self.loop.set_enabled(request.data)
         response.success = True
-        response.message = f"control {'on' if self.enabled else 'off'} ({self.name})"
+        response.message = f"control {'on' if self.loop.enabled else 'off'} ({self.loop.name})"
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response
@@ -644,46 +464,15 @@ class ControllerNode(LifecycleNode):
             values = {"lifecycle": state, "model_warnings": len(self.model_warnings)}
             self.pub_diag.publish(runtime.status(self, runtime.OK, state, values))
             return
+        level, message, loop_values = self.loop.status(self.answering, state)
         values = {
             "lifecycle": state,
-            "controller": self.name,
-            "rho": self.rho,
-            "enabled": self.enabled,
             "scheduling": getattr(self, "scheduling", "starting"),
-            "watchdog": "tripped" if self.tripped else "ok",
             "command_subscribers": self.pub_cmd.get_subscription_count(),
-            "rate_hz": self.sample_rate.rate(self.counts["samples"]),
-            **self.counts,
-            **self.compute.summary(interface.COMPUTE),
             "last_rejection": self.messages.last_rejection,
             "model_warnings": len(self.model_warnings),
-            "switched_at_s": self.switched_at_s,
-            "switch_error": self.switch_error,
+            **loop_values,
         }
-        recent = self.health.recent(self.counts)
-        values.update({f"recent {k}": v for k, v in recent.items()})
-        level, reasons = self.health.level(
-            recent,
-            per="samples",
-            rates=("skipped_samples", "late_samples", "lost_samples"),
-            events=(
-                "rejected_samples",
-                "unauthenticated_samples",
-                "refused_requests",
-                "discontinuous_samples",
-                "resyncs",
-            ),
-        )
-        if self.tripped:
-            level, message = runtime.ERROR, "watchdog tripped: no sensor samples, voltages zero"
-        elif self.switch_error:
-            level, message = runtime.ERROR, self.switch_error
-        elif reasons:
-            message = "; ".join(reasons) + f" in the last {self.params.health_window_s:g} s"
-        elif not self.answering:
-            message = f"{state}: no commands"
-        else:
-            message = f"control {'on' if self.enabled else 'off'}"
         self.pub_diag.publish(runtime.status(self, level, message, values))
 
     def close(self) -> None:

@@ -40,7 +40,7 @@ from ..config.tail import load_config  # noqa: E402
 from ..simulation.integrate import FinNoise, NoiseStream, PlantStepper  # noqa: E402
 from ..simulation.sampled_tail import sampled_plant  # noqa: E402
 from .. import interface  # noqa: E402
-from . import message_auth, runtime  # noqa: E402
+from . import loop_health, message_auth, runtime  # noqa: E402
 from .msg_convert import (  # noqa: E402
     clock_wire,
     joint_state_wire,
@@ -117,11 +117,13 @@ class PlantNode(Node):
         self.started = False
         self.waiting_since: float | None = None
         self.sent = np.zeros(RING, dtype=np.int64)  # publish times (ns since the epoch)
-        self.round_trip = runtime.Durations()
-        self.lateness = runtime.Durations()  # realtime: tick time after its due time
+        self.round_trip = loop_health.Durations()
+        self.lateness = loop_health.Durations()  # realtime: tick time after its due time
         self.counts = dict.fromkeys(COUNTERS, 0)
-        self.sample_rate = runtime.RateMeter()
-        self.health = runtime.HealthWindow(p.health_window_s, p.warn_fraction, p.error_fraction)
+        self.sample_rate = loop_health.RateMeter()
+        self.health = loop_health.HealthWindow(
+            p.health_window_s, p.warn_fraction, p.error_fraction
+        )
         self._ready_at: float | None = None  # when the subscriptions were there
         self._diagnostics_due = 0.0
 

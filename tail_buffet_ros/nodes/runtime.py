@@ -1,4 +1,5 @@
-"""What every node shares: process start and stop, QoS, diagnostics, latency statistics.
+"""What every node shares: process start and stop, QoS, waiting, messages, diagnostics (the
+ROS-free health figures are :mod:`loop_health`, the OS levers :mod:`os_realtime`).
 
 :func:`run` starts rclpy on loopback discovery (``ros_env``) and calls the node's ``poll()``
 until it is done or SIGINT/SIGTERM arrives; then the node's ``close()`` runs (the recorder
@@ -9,14 +10,9 @@ ends the process with exit code 2 and a message naming the parameter and its all
 
 from __future__ import annotations
 
-import collections
 import importlib
-import gc
-import math
-import os
 import signal
 import sys
-import threading
 import time
 from typing import Callable, Sequence
 
@@ -39,7 +35,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .. import interface  # noqa: E402
 from ..exceptions import ConfigError, DataFileError  # noqa: E402
 from ..quality import collected  # noqa: E402
-from . import message_auth  # noqa: E402
+from . import loop_health, message_auth, os_realtime  # noqa: E402
 from .msg_convert import MessageRejected, sensors_wire, voltages_wire  # noqa: E402
 from .parameters import NO_KEY, ParameterError, node_help, wants_help  # noqa: E402
 
@@ -48,50 +44,40 @@ from .parameters import NO_KEY, ParameterError, node_help, wants_help  # noqa: E
 #: within this many samples (5 s at 1 kHz; its process alone takes 1-2 s to start).
 HISTORY_DEPTH = 5000
 
+
+def _qos(
+    depth: int,
+    durability: DurabilityPolicy,
+    reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
+) -> QoSProfile:
+    """The last ``depth`` messages kept; every writer of the suite is reliable."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=reliability,
+        durability=durability,
+    )
+
+
 #: Sensor samples, commands and the monitor, as a live reader takes them: reliable (lockstep
 #: must not lose one), deep enough for bursts of a few hundred ms at 1 kHz, VOLATILE (nothing
 #: published before it matched: no reader of the loop ever answers an old sample).
-DATA_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=500,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+DATA_QOS = _qos(500, DurabilityPolicy.VOLATILE)
 #: /clock and /diagnostics: only the latest matters.
-STATUS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STATUS_QOS = _qos(10, DurabilityPolicy.VOLATILE)
 
 #: What the suite's writers offer: the same, TRANSIENT_LOCAL, the data topics' last
 #: HISTORY_DEPTH samples kept. Only a reader asking for TRANSIENT_LOCAL (the recorder) is sent
 #: what came before it matched; a VOLATILE reader (the plant's and the controller's, every other
 #: reader here) matches these writers as before and gets only what follows.
-DATA_OFFERED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=HISTORY_DEPTH,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-STATUS_OFFERED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=STATUS_QOS.depth,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+DATA_OFFERED_QOS = _qos(HISTORY_DEPTH, DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_OFFERED_QOS = _qos(STATUS_QOS.depth, DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: What the plant and the controller take from each other: reliable, and shallow, since an
 #: answer more than a few samples old is never applied: a flood then costs a bounded queue, and
 #: a paused node wakes up to a short backlog. VOLATILE: a sample or command published before
 #: the reader matched (the writers keep HISTORY_DEPTH of them) is never handed to the loop.
-LOOP_INPUT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=32,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+LOOP_INPUT_QOS = _qos(32, DurabilityPolicy.VOLATILE)
 
 #: The QoS the suite's publishers offer, by kind of topic (``interface.Topic.qos``).
 QOS = {"data": DATA_OFFERED_QOS, "status": STATUS_OFFERED_QOS}
@@ -115,7 +101,7 @@ def loop_input(node: Node, topic: interface.Topic, callback: Callable):
     )
 
 
-OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+OK, WARN, ERROR = loop_health.OK, loop_health.WARN, loop_health.ERROR
 
 
 def make_executor():
@@ -178,83 +164,9 @@ def run(name: str, factory: Callable[[], Node], args: Sequence[str] | None = Non
 
 
 def real_time_setup(node: Node) -> str:
-    """Apply the real-time levers of the node's parameters (:class:`LoopParameters`), once its
-    models are loaded: memory lock, CPU affinity, SCHED_FIFO priority, frozen garbage
-    collector. What the node runs under, as text; each lever the system refuses leaves the
-    default in place with one warning naming it and why (never an error)."""
-    p, log = node.params, node.get_logger()
-    done = []
-    if getattr(p, "lock_memory", False):
-        refused = lock_memory()
-        done.append("memory locked" if refused is None else "memory not locked")
-        if refused:
-            log.warning(f"lock_memory: mlockall refused ({refused}); pages may be swapped out")
-    cpus = tuple(getattr(p, "cpu_affinity", ()))
-    if cpus:
-        refused = pin_threads(cpus)
-        done.append(f"CPUs {','.join(map(str, cpus))}" if refused is None else "any CPU")
-        if refused:
-            log.warning(f"cpu_affinity: {refused}; running on any CPU")
-    priority = getattr(p, "sched_priority", 0)
-    scheduling = real_time_priority(priority)
-    if priority and not scheduling.startswith("SCHED_FIFO"):
-        log.warning(f"running under {scheduling}")
-    if getattr(p, "freeze_gc", False):
-        # The start-up objects (models, rclpy, numpy, scipy) leave the collector: its full
-        # passes over them took 15 ms here (measured), a burst of late ticks each time.
-        gc.collect()
-        gc.freeze()
-        done.append("GC frozen")
-    return ", ".join([scheduling, *done])
-
-
-def lock_memory() -> str | None:
-    """``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page of this process is swapped out or
-    faulted in again later. None when done, else why not (no privilege, RLIMIT_MEMLOCK)."""
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.mlockall(1 | 2) == 0:  # MCL_CURRENT | MCL_FUTURE (Linux)
-            return None
-        return os.strerror(ctypes.get_errno())
-    except (OSError, AttributeError) as err:  # no libc symbol on this platform
-        return str(err)
-
-
-def pin_threads(cpus: Sequence[int]) -> str | None:
-    """Restrict every thread of this process (later ones inherit it) to ``cpus``. None when
-    done, else why not."""
-    try:
-        allowed = os.sched_getaffinity(0)
-        if not set(cpus) <= allowed:
-            missing = sorted(set(cpus) - allowed)
-            return f"CPUs {missing} are not available (allowed: {sorted(allowed)})"
-        for tid in os.listdir("/proc/self/task"):
-            os.sched_setaffinity(int(tid), cpus)
-    except (OSError, AttributeError) as err:
-        return getattr(err, "strerror", None) or str(err)
-    return None
-
-
-def real_time_priority(priority: int) -> str:
-    """Put every thread of this process (rclpy's and the DDS threads, which exist by now;
-    later ones inherit it) under SCHED_FIFO at ``priority``, the main (loop) thread one below:
-    SCHED_FIFO threads of one priority never preempt each other, and a message must reach the
-    loop's queue (a DDS thread) while the loop thread runs. What the process runs under. On
-    two cores a flood from another process cut the plant to 82 % of its rate at normal
-    priority and left it at 100 % under SCHED_FIFO 50 (measured). Where the system refuses
-    (no CAP_SYS_NICE, no RLIMIT_RTPRIO), the normal scheduler stays and the text says why."""
-    if priority == 0:
-        return "SCHED_OTHER"
-    main = threading.get_native_id()
-    try:
-        for tid in os.listdir("/proc/self/task"):
-            own = max(priority - 1, 1) if int(tid) == main else priority
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(own))
-    except (OSError, AttributeError) as err:  # AttributeError: no sched_* on this platform
-        return f"SCHED_OTHER (SCHED_FIFO {priority} refused: {getattr(err, 'strerror', err)})"
-    return f"SCHED_FIFO {priority}"
+    """The real-time levers of the node's parameters applied (:func:`os_realtime.apply`), once
+    its models are loaded; what the node runs under, as text."""
+    return os_realtime.apply(node.params, node.get_logger().warning)
 
 
 def drain(subscription, limit: int = 10_000) -> int:
@@ -398,101 +310,6 @@ def _text(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
     return str(value)
-
-
-class Durations:
-    """Measured durations (s) as counts in log-spaced bins, :data:`PER_DECADE` per factor of 10
-    from 1 us to 100 s (under 1 us: counted as 0), and the maximum: a fixed size for a node
-    running for days, O(1) per value, and a summary in microseconds. (The sorted window of 60,000
-    values this replaced took 2.5 ms per summary, measured: a late tick once a second.)
-    Percentiles are the geometric centre of their bin, within 2.4 % of the value."""
-
-    LOWEST = 1e-6
-    PER_DECADE = 50
-    DECADES = 8
-
-    def __init__(self) -> None:
-        self._counts = [0] * (self.DECADES * self.PER_DECADE + 1)  # [0]: below LOWEST
-        self._n = 0
-        self._max = -math.inf
-        self._scale = self.PER_DECADE / math.log(10.0)
-
-    def add(self, seconds: float) -> None:
-        i = 0
-        if seconds >= self.LOWEST:
-            i = min(int(math.log(seconds / self.LOWEST) * self._scale) + 1, len(self._counts) - 1)
-        self._counts[i] += 1
-        self._n += 1
-        if seconds > self._max:
-            self._max = seconds
-
-    def quantile(self, q: float) -> float:
-        """The ``q`` quantile (0..1) of the values so far (NaN before the first)."""
-        if self._n == 0:
-            return math.nan
-        i = int(np.searchsorted(np.cumsum(self._counts), q * self._n))
-        if i == 0:
-            return 0.0
-        return self.LOWEST * 10.0 ** ((i - 0.5) / self.PER_DECADE)
-
-    def summary(self, prefix: str) -> dict[str, float]:
-        """p50 and p99 of the values, their max, keyed ``interface.duration_key(prefix, ...)``;
-        NaN before the first value."""
-        values = (self.quantile(0.5), self.quantile(0.99), self._max if self._n else math.nan)
-        return {
-            interface.duration_key(prefix, stat): v
-            for stat, v in zip(interface.DURATION_STATS, values)
-        }
-
-
-class RateMeter:
-    """Events per second since the previous reading (the rate a diagnostics period saw)."""
-
-    def __init__(self) -> None:
-        self._mark = (time.monotonic(), 0)
-
-    def restart(self) -> None:
-        self._mark = (time.monotonic(), 0)
-
-    def rate(self, count: int) -> float:
-        """The rate of ``count`` (a running total) since the last call or restart."""
-        now = time.monotonic()
-        (then, before), self._mark = self._mark, (now, count)
-        return (count - before) / max(now - then, 1e-9)
-
-
-class HealthWindow:
-    """Counter increments over the last ``window_s`` seconds, for diagnostics levels that say
-    how the node is doing now (cumulative counts of a long healthy run would keep a WARN)."""
-
-    def __init__(self, window_s: float, warn_fraction: float, error_fraction: float) -> None:
-        self.window_s, self.warn, self.error = window_s, warn_fraction, error_fraction
-        self._marks: collections.deque = collections.deque()
-
-    def recent(self, counts: dict[str, int], now: float | None = None) -> dict[str, int]:
-        """Record ``counts`` (running totals) at ``now`` (default: the steady clock); their
-        increments over the window."""
-        now = time.monotonic() if now is None else now
-        self._marks.append((now, dict(counts)))
-        while len(self._marks) > 2 and now - self._marks[1][0] >= self.window_s:
-            self._marks.popleft()
-        first = self._marks[0][1]
-        return {k: v - first.get(k, 0) for k, v in counts.items()}
-
-    def level(
-        self, recent: dict[str, int], per: str, rates: Sequence[str], events: Sequence[str]
-    ) -> tuple[int, list[str]]:
-        """(level, what raised it): ``rates`` as fractions of ``recent[per]`` against the
-        warn and error fractions, any of ``events`` a WARN."""
-        n = max(recent.get(per, 0), 1)
-        errors, warns = [], []
-        for k in rates:
-            if recent[k] > self.warn * n:
-                (errors if recent[k] > self.error * n else warns).append(
-                    f"{k} {recent[k] / n:.1%}"
-                )
-        warns += [f"{k} {recent[k]}" for k in events if recent[k]]
-        return (ERROR if errors else WARN if warns else OK), errors + warns
 
 
 def flush(node: Node, timeout_s: float = 1.0) -> None:

@@ -1,9 +1,12 @@
-"""Diagnostics levels from a recent window (``runtime.HealthWindow``): the measured fault was a
+"""Diagnostics levels from a recent window (``loop_health.HealthWindow``): the measured fault was a
 healthy realtime run reporting WARN for good, because the levels came from cumulative counts."""
 
 from __future__ import annotations
 
-from tail_buffet_ros.nodes.runtime import ERROR, OK, WARN, HealthWindow
+import numpy as np
+import pytest
+
+from tail_buffet_ros.nodes.loop_health import ERROR, OK, WARN, Durations, HealthWindow
 
 
 def _feed(window: HealthWindow, timeline: list[tuple[float, dict]]) -> list:
@@ -46,3 +49,26 @@ def test_rates_against_the_warn_and_error_fractions():
     results = _feed(w, steady)
     assert [level for level, _ in results] == [OK, OK, WARN, ERROR]
     assert results[3][1] == ["missed 60.0%"]
+
+
+def test_duration_percentiles_are_within_their_bin_of_numpys():
+    rng = np.random.default_rng(7)
+    values = rng.lognormal(mean=np.log(80e-6), sigma=0.6, size=20_000)  # compute times, s
+    d = Durations()
+    for v in values:
+        d.add(float(v))
+    for q in (0.5, 0.99):
+        # a bin spans a factor 10**(1/50) = 1.047: its centre within 2.4 % of any value in it
+        assert d.quantile(q) == pytest.approx(np.quantile(values, q), rel=0.024)
+    summary = d.summary("compute")
+    assert max(summary.values()) == pytest.approx(values.max(), rel=1e-12)
+
+
+def test_the_levels_are_diagnostic_msgs_ones():
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    assert (OK, WARN, ERROR) == (
+        DiagnosticStatus.OK,
+        DiagnosticStatus.WARN,
+        DiagnosticStatus.ERROR,
+    )

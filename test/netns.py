@@ -140,13 +140,18 @@ class NetnsPair:
         assert state in ("up", "down")
         _ip("-n", self.ns[side], "link", "set", self.veth[side], state)
 
-    def wait_up(self, timeout_s: float = LINK_UP_TIMEOUT_S) -> None:
-        """Until both veth ends are operationally UP (bounded; RuntimeError naming the states)."""
+    def wait_up(self, timeout_s: float = LINK_UP_TIMEOUT_S) -> int:
+        """Until both veth ends are operationally UP (bounded; RuntimeError naming the states);
+        when the link was last seen not up (wall clock, ns): its return is no earlier, so a
+        delay measured from there is not shortened by the polling."""
         deadline = time.monotonic() + timeout_s
+        not_up_ns = time.time_ns()
         while (states := {s: self.link_state(s) for s in "ab"}) != {"a": "UP", "b": "UP"}:
             if time.monotonic() > deadline:
                 raise RuntimeError(f"veth not up after {timeout_s:g} s: {states}")
+            not_up_ns = time.time_ns()
             time.sleep(0.01)
+        return not_up_ns
 
     def link_state(self, side: str) -> str:
         """The operational state of the veth end of ``side`` (UP, DOWN, LOWERLAYERDOWN...)."""

@@ -30,7 +30,7 @@ from std_srvs.srv import SetBool  # noqa: E402
 
 SENSORS = ["s1", "s2", "s3", "s4"]
 PATCHES = [f"P{i}" for i in range(1, 10)]
-MAX_MESSAGES = 300_000  # the flood's bound, whatever its rate
+MAX_MESSAGES = 1_500_000  # the flood's bound, whatever its rate (176,000 msg/s seen)
 
 
 class Attacker:

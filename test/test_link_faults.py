@@ -225,6 +225,16 @@ class Run:
         new = stamps >= t_end
         return (logs[new].min() - self.end_ns) * 1e-9 if new.any() else float("inf")
 
+    def applied_again_s(self) -> float:
+        """Plant time from the fault's end (its first sample after it) to the first sample over
+        which the plant applied a voltage again (inf: none): the loop's own resume, where the
+        plant had applied zeros through the fault. (The recorder's log times of the commands,
+        :meth:`resume_delay_s`, add its own repair of what it missed across a cut link.)"""
+        t_end = self.first_sample_after(self.end_ns)
+        m = self.rec.monitor
+        on = (m.stamps_ns >= t_end) & np.any(m.V != 0, axis=1)
+        return (m.stamps_ns[on].min() - t_end) * 1e-9 if on.any() else float("inf")
+
     def backlog(self) -> int:
         """Commands received after the fault's end that answer samples stamped more than
         BACKLOG_PERIODS before the plant time at its end."""
@@ -328,7 +338,8 @@ class Run:
         """The measured numbers, for assertion messages and the test report."""
         gap_ms = self.longest_unanswered_in_last_second_s() * 1e3
         return (
-            f"resume {self.resume_delay_s():.3f} s, backlog {self.backlog()}, "
+            f"resume {self.resume_delay_s():.3f} s (applied at the plant after "
+            f"{self.applied_again_s():.3f} s), backlog {self.backlog()}, "
             f"answered in the last second {self.answered_in_last_second():.3f} (before the "
             f"fault {self.answered_before_the_fault():.3f}) "
             f"(longest stretch without {gap_ms:.0f} ms), "
@@ -396,9 +407,10 @@ def test_link_cut_between_namespaces(tmp_path, models, loop_rate):
         pair.link("down", "b")  # the controller's end: namespace a keeps its own traffic
         assert pair.link_state("a") != "UP" and pair.link_state("b") == "DOWN"
         time.sleep(FAULT_S)
-        up_ns = time.time_ns()
+        asked_ns = time.time_ns()
         pair.link("up", "b")
-        pair.wait_up()
+        up_ns = pair.wait_up()  # the link's return, as the kernel carried it out
+        print(f"link up {(up_ns - asked_ns) * 1e-9:.3f} s after it was set up")
         nodes.finish()
     finally:
         nodes.cleanup()
@@ -420,9 +432,9 @@ def test_link_cut_between_namespaces(tmp_path, models, loop_rate):
     cut = (m.stamps_ns > t_down + 50_000_000) & (m.stamps_ns < t_up)
     assert np.count_nonzero(cut) > loop_rate.samples(0.8) and not np.any(m.V[cut])
     assert run.rec.messages["/tail/sensors"] == loop_rate.samples(DURATION_S)  # a's side: intact
-    # (ii) answers again within 100 ms of the link's return, (iii) never beyond the voltage
-    # limit, (iv) answers up to the end
-    _check_recovery(run)
+    # (ii) the plant applies answers again within 100 ms of the link's return, (iii) never beyond
+    # the voltage limit, (iv) answers up to the end
+    _check_recovery(run, at_the_plant=True)
 
 
 # -- pauses on one machine -----------------------------------------------------------------------
@@ -564,13 +576,17 @@ def test_a_restarted_controller_never_commands_beyond_the_rating(tmp_path, model
     _assert_all(run, checks)
 
 
-def _check_recovery(run: Run, backlog: bool = False, bumpless: bool = True) -> None:
-    """After the fault: answers within RESUME_S, (optionally) no backlog, the last second
-    answered as the same run's steady second before the fault was (``_answered_as_before``),
-    never beyond the voltage limit, and (``bumpless``) out of every fault's zeros without a
-    bump; all checked, failures listed."""
+def _check_recovery(
+    run: Run, backlog: bool = False, bumpless: bool = True, at_the_plant: bool = False
+) -> None:
+    """After the fault: answers within RESUME_S (``at_the_plant``: applied by the plant, as
+    :meth:`Run.applied_again_s` tells), (optionally) no backlog, the last second answered as the
+    same run's steady second before the fault was (``_answered_as_before``), never beyond the
+    voltage limit, and (``bumpless``) out of every fault's zeros without a bump; all checked,
+    failures listed."""
+    resume = run.applied_again_s() if at_the_plant else run.resume_delay_s()
     checks = {
-        f"resumed within {RESUME_S:g} s": run.resume_delay_s() <= RESUME_S,
+        f"resumed within {RESUME_S:g} s": resume <= RESUME_S,
         **_answered_as_before(run),
         "within the voltage limit": run.max_abs_voltage() <= run.limit * (1 + 1e-12),
     }

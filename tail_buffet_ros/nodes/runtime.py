@@ -73,11 +73,18 @@ STATUS_QOS = _qos(10, DurabilityPolicy.VOLATILE)
 DATA_OFFERED_QOS = _qos(HISTORY_DEPTH, DurabilityPolicy.TRANSIENT_LOCAL)
 STATUS_OFFERED_QOS = _qos(STATUS_QOS.depth, DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: What the plant and the controller take from each other: reliable, and shallow, since an
-#: answer more than a few samples old is never applied: a flood then costs a bounded queue, and
-#: a paused node wakes up to a short backlog. VOLATILE: a sample or command published before
-#: the reader matched (the writers keep HISTORY_DEPTH of them) is never handed to the loop.
-LOOP_INPUT_QOS = _qos(32, DurabilityPolicy.VOLATILE)
+#: What the plant and the controller take from each other: BEST_EFFORT, the newest sample
+#: first, as ROS's sensor-data profile: a reliable reader is handed nothing newer until the
+#: writer has repaired every sample it missed, and what a cut link missed is a second of
+#: history (the writers keep HISTORY_DEPTH for the recorder). After a 1 s cut between two
+#: network namespaces (test_link_faults, 1 kHz) the plant applied answers again 68-71 ms after
+#: the link's return with a reliable reader and once 1.10 s (1 in 4 cuts), and 2-12 ms with
+#: this one (6 of 6 cuts). No loss goes unseen: the stamps count what was lost, the lockstep
+#: plant re-sends a sample left unanswered and the controller answers it again (``REPEAT``).
+#: Shallow, since an answer more than a few samples old is never applied: a flood then costs a
+#: bounded queue, and a paused node wakes up to a short backlog. VOLATILE: a sample or command
+#: published before the reader matched is never handed to the loop.
+LOOP_INPUT_QOS = _qos(32, DurabilityPolicy.VOLATILE, ReliabilityPolicy.BEST_EFFORT)
 
 #: The QoS the suite's publishers offer, by kind of topic (``interface.Topic.qos``).
 QOS = {"data": DATA_OFFERED_QOS, "status": STATUS_OFFERED_QOS}

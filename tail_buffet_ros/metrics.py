@@ -24,9 +24,22 @@ def three_sigma(rms_V):
     return SIGMA * rms_V
 
 
+def rms(x: np.ndarray, axis: int | None = None) -> np.ndarray | float:
+    """Root mean square of measured values (about zero, as the paper's statistics): the
+    simulated and the recorded responses and voltages."""
+    import numpy as np
+
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
 def reduction(rms_open: float, rms_closed: float) -> float:
     """Fractional rms reduction at the monitor point, 1 - closed / open."""
     return 1.0 - rms_closed / rms_open
+
+
+def reduction_pct(rms_open: float, rms_closed: float) -> float:
+    """:func:`reduction` in percent, as every report gives it."""
+    return 100.0 * reduction(rms_open, rms_closed)
 
 
 def first_mode_band(f1: float, n: int = 121) -> np.ndarray:

@@ -122,8 +122,15 @@ _D = np.array([[-1.0, 1.0], [1.0, 0.2]])
 
 
 def _counted(monkeypatch, module, name: str) -> list:
+    """The computations ``module.name`` does (a cached call that loads is none)."""
     calls, solve = [], getattr(module, name)
-    monkeypatch.setattr(module, name, lambda *a, **kw: calls.append(1) or solve(*a, **kw))
+
+    def counted(*a, **kw):
+        if not kw.get("cached"):
+            calls.append(1)
+        return solve(*a, **kw)
+
+    monkeypatch.setattr(module, name, counted)
     return calls
 
 
@@ -142,14 +149,14 @@ def test_pk_solution_is_rebuilt_when_an_input_changes(folder, monkeypatch):
         "speeds": {"speeds": np.arange(5.0, 200, 2.0)},
     }
     calls = _counted(monkeypatch, aeroelastic, "pk_solution")
-    first = aeroelastic.cached_pk_solution(**base)
-    again = aeroelastic.cached_pk_solution(**base)
+    first = aeroelastic.pk_solution(**base, cached=True)
+    again = aeroelastic.pk_solution(**base, cached=True)
     assert len(calls) == 1 and again.flutter_speed == first.flutter_speed is not None
     np.testing.assert_array_equal(again.p, first.p)
     assert again.flutter_mode == first.flutter_mode == 1
     for what, change in changes.items():
         args = {**base, **change}
-        got = aeroelastic.cached_pk_solution(**args)
+        got = aeroelastic.pk_solution(**args, cached=True)
         fresh = aeroelastic.pk_solution(**args)
         assert got.flutter_speed == fresh.flutter_speed != first.flutter_speed, what
         np.testing.assert_array_equal(got.p, fresh.p)
@@ -187,14 +194,14 @@ def test_stability_sweep_is_rebuilt_when_an_input_changes(folder, monkeypatch):
         "reference length": {"b_ref": 0.25},
     }
     calls = _counted(monkeypatch, aeroelastic, "stability_sweep")
-    first = aeroelastic.cached_stability_sweep(**base)
-    again = aeroelastic.cached_stability_sweep(**base)
+    first = aeroelastic.stability_sweep(**base, cached=True)
+    again = aeroelastic.stability_sweep(**base, cached=True)
     assert len(calls) == 1 and again.flutter_speed == first.flutter_speed is not None
     np.testing.assert_array_equal(again.eigenvalues, first.eigenvalues)
     assert again.divergence_speed is first.divergence_speed is None
     for what, change in changes.items():
         args = {**base, **change}
-        got = aeroelastic.cached_stability_sweep(**args)
+        got = aeroelastic.stability_sweep(**args, cached=True)
         fresh = aeroelastic.stability_sweep(**args)
         assert got.flutter_speed == fresh.flutter_speed != first.flutter_speed, what
         np.testing.assert_array_equal(got.eigenvalues, fresh.eigenvalues)

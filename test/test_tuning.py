@@ -57,7 +57,7 @@ def test_tuned_design_is_cached(default_raw, problem, monkeypatch):
     def no_tuning(*_, **__):
         raise AssertionError("the cached design was not reused")
 
-    monkeypatch.setattr(tail_design, "tune", no_tuning)
+    monkeypatch.setattr(tail_design, "tune_to", no_tuning)
     again = tail_design.tuned_controller(cfg, problem, "sof")
     np.testing.assert_array_equal(again.controller.K, first.controller.K)
     assert again.reduction == first.reduction and len(again.curve) == len(first.curve)

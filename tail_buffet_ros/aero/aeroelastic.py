@@ -153,12 +153,27 @@ def stability_sweep(
     b_ref: float,
     speeds: np.ndarray,
     tol: float = 1e-3,
+    cached: bool = False,
 ) -> StabilitySweep:
-    """Root locus over ``speeds``; the first crossing of Re(lambda) = 0 is refined by bisection.
+    """Root locus over ``speeds``; the first crossing of Re(lambda) = 0 is refined by bisection
+    (``cached``: kept in the cache under a digest of everything it reads).
 
     A crossing eigenvalue with |Im| below 1e-3 of the retained natural frequencies is a
     divergence (static), otherwise flutter.
     """
+    if cached:
+        fit = (rfa.A0, rfa.A1, rfa.A2, rfa.D, rfa.E, rfa.R)
+        return _cached(
+            "sweep",
+            StabilitySweep,
+            lambda: stability_sweep(modal, rfa, air_density, b_ref, speeds, tol),
+            *fit,
+            air_density,
+            b_ref,
+            speeds,
+            tol,
+            modal=modal,
+        )
     eig = np.array(
         [aeroelastic_state_space(modal, rfa, V, air_density, b_ref).eigenvalues for V in speeds]
     )
@@ -193,30 +208,12 @@ def _libraries() -> str:
     return f"numpy{np.__version__}|scipy{scipy.__version__}"
 
 
-def _modal_arrays(modal: ModalModel) -> tuple[np.ndarray, ...]:
-    """The modal model's part in a sweep or p-k result (its output rows take none)."""
-    return modal.omega, modal.M, modal.C, modal.K
-
-
-def cached_stability_sweep(
-    modal: ModalModel,
-    rfa: RationalApproximation,
-    air_density: float,
-    b_ref: float,
-    speeds: np.ndarray,
-    tol: float = 1e-3,
-) -> StabilitySweep:
-    """:func:`stability_sweep`, cached under a digest of everything it reads."""
-    fit = (rfa.A0, rfa.A1, rfa.A2, rfa.D, rfa.E, rfa.R)
-    defining = (*_modal_arrays(modal), *fit, air_density, b_ref, speeds, tol)
-    key = cache.key("sweep", _libraries(), *defining)
-    return cache.cached(
-        "sweep",
-        key,
-        lambda: stability_sweep(modal, rfa, air_density, b_ref, speeds, tol),
-        StabilitySweep.to_arrays,
-        StabilitySweep.from_arrays,
-    )
+def _cached(kind: str, result, compute, *defining, modal: ModalModel):
+    """``compute()``'s ``result`` (a class with ``to_arrays``/``from_arrays``) cached under a
+    key of the modal model's part in it (its output rows take none), ``defining`` and the
+    libraries."""
+    key = cache.key(kind, _libraries(), modal.omega, modal.M, modal.C, modal.K, *defining)
+    return cache.cached(kind, key, compute, result.to_arrays, result.from_arrays)
 
 
 def divergence_speed(modal: ModalModel, Q0: np.ndarray, air_density: float) -> float | None:
@@ -303,6 +300,7 @@ def pk_solution(
     speeds: np.ndarray,
     max_iter: int = 60,
     tol: float = 1e-8,
+    cached: bool = False,
 ) -> PKResult:
     """p-k method (Hassig 1971; MSC Nastran Aeroelastic Analysis User's Guide, PK method) on the
     tabulated GAFs of Eq. (20), split as Q = Q_R + i Q_I by :func:`pk_aerodynamics`.
@@ -329,8 +327,22 @@ def pk_solution(
     at each k is the one nearest the previous iterate (continuation, so a mode keeps its root
     through frequency crossings). A mode whose k leaves the table (k > k_max) or does not match
     in ``max_iter`` steps is NaN at that speed. The flutter speed is the first sign change of
-    Re(p) of an oscillatory root, interpolated linearly in speed.
+    Re(p) of an oscillatory root, interpolated linearly in speed. ``cached``: kept in the cache
+    under a digest of everything it reads.
     """
+    if cached:
+        gafs = (table.k, table.Q, table.Q0, table.b_ref)
+        return _cached(
+            "pk",
+            PKResult,
+            lambda: pk_solution(modal, table, air_density, speeds, max_iter, tol),
+            *gafs,
+            air_density,
+            speeds,
+            max_iter,
+            tol,
+            modal=modal,
+        )
     n = modal.n_modes
     split = pk_aerodynamics(table, n)
     b, k_max = table.b_ref, float(table.k[-1])
@@ -381,27 +393,6 @@ def pk_solution(
         flutter_speed=flutter,
         flutter_mode=mode,
         flutter_frequency_hz=freq,
-    )
-
-
-def cached_pk_solution(
-    modal: ModalModel,
-    table: GAFTable,
-    air_density: float,
-    speeds: np.ndarray,
-    max_iter: int = 60,
-    tol: float = 1e-8,
-) -> PKResult:
-    """:func:`pk_solution`, cached under a digest of everything it reads."""
-    gafs = (table.k, table.Q, table.Q0, table.b_ref)
-    defining = (*_modal_arrays(modal), *gafs, air_density, speeds, max_iter, tol)
-    key = cache.key("pk", _libraries(), *defining)
-    return cache.cached(
-        "pk",
-        key,
-        lambda: pk_solution(modal, table, air_density, speeds, max_iter, tol),
-        PKResult.to_arrays,
-        PKResult.from_arrays,
     )
 
 

@@ -15,7 +15,7 @@ from ..config.tail import TailConfig
 from ..parallel import in_background
 from ..quality import warn
 from ..structure.modal import Structure
-from .aeroelastic import PKResult, StabilitySweep, cached_pk_solution
+from .aeroelastic import PKResult, StabilitySweep, pk_solution
 from .gaf import GAFTable, gaf_table, lowest_speed
 from .rfa import RationalApproximation
 
@@ -134,7 +134,8 @@ def all_modes_pk(config: TailConfig, structure: Structure, speeds: np.ndarray) -
     if n_all <= config.modal.n_modes:
         return None
     table = gaf_table(config, structure, n_all)
-    return cached_pk_solution(structure.modal_model(n_all), table, config.aero.air_density, speeds)
+    modal = structure.modal_model(n_all)
+    return pk_solution(modal, table, config.aero.air_density, speeds, cached=True)
 
 
 def _all_modes_pk_cached(config: TailConfig, speeds: np.ndarray) -> None:

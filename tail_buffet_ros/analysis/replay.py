@@ -17,7 +17,7 @@ import numpy as np
 import scipy.signal
 
 from .. import interface
-from ..metrics import peak_reduction_pct, reduction
+from ..metrics import peak_reduction_pct, reduction_pct, rms
 from .recording import (
     MonitorSeries,
     Recording,
@@ -97,11 +97,6 @@ def long_enough(mask: np.ndarray | None, rate_hz: float, label: str) -> bool:
         )
         return False
     return True
-
-
-def rms(x: np.ndarray, axis: int | None = None) -> np.ndarray | float:
-    """Root mean square (about zero, as the paper's statistics)."""
-    return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
 def missing_samples(stamps_ns: np.ndarray, rate_hz: float) -> int:
@@ -223,7 +218,7 @@ def analyze(rec: Recording, settle_s: float, switch_s: float | None = None) -> A
         "rms_open": rms_open,
         "rms_closed": rms_closed,
         "reduction_pct": (
-            100 * reduction(rms_open, rms_closed) if rms_open and rms_closed is not None else None
+            reduction_pct(rms_open, rms_closed) if rms_open and rms_closed is not None else None
         ),
         "first_mode_hz": f1,
         "first_mode_psd_peak_reduction_pct": peak_pct,

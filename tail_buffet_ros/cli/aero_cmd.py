@@ -84,7 +84,7 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
     from ..aero import checks
-    from ..aero.aeroelastic import cached_pk_solution, cached_stability_sweep, divergence_speed
+    from ..aero.aeroelastic import divergence_speed, pk_solution, stability_sweep
     from ..aero.gaf import fin_grid, lift_curve_slope, shared_table_inputs
     from ..aero.model import build_aero_model, cached_fit
     from ..aero.memory import check_aero_memory
@@ -101,10 +101,10 @@ def run_aero(args: argparse.Namespace) -> dict[str, Any]:
     with checks.modal_truncation_ahead(cfg, speeds):
         model = build_aero_model(cfg, structure=structure)
         roger = cached_fit(model.table, "roger", a.rfa.n_lag, a.rfa.match_k0)
-        sweep = cached_stability_sweep(
-            model.modal, model.rfa, a.air_density, model.table.b_ref, speeds
+        sweep = stability_sweep(
+            model.modal, model.rfa, a.air_density, model.table.b_ref, speeds, cached=True
         )
-        pk = cached_pk_solution(model.modal, model.table, a.air_density, speeds)
+        pk = pk_solution(model.modal, model.table, a.air_density, speeds, cached=True)
     static_div = divergence_speed(model.modal, model.table.Q0, a.air_density)
     agreement = checks.flutter_agreement(cfg, model.table, sweep, pk, static_div)
     agreement.update(checks.modal_truncation(cfg, model.structure, pk))

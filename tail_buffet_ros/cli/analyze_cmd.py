@@ -6,8 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
 
-from .arguments import namespace_argument, tails_argument
-from .. import interface
+from .arguments import add_namespace, add_tails
 
 if TYPE_CHECKING:
     from ..analysis.replay import Analysis
@@ -32,19 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="plant time of the switch to closed loop (default: the first nonzero applied "
         "voltage)",
     )
-    parser.add_argument(
-        "--namespace",
-        type=namespace_argument,
-        default=interface.NAMESPACE,
-        help=f"ROS namespace the suite ran in (default: {interface.NAMESPACE})",
-    )
-    parser.add_argument(
-        "--tails",
-        type=tails_argument,
-        default=(),
-        metavar="A,B",
-        help="a twin-tail run (sil --tails): each fin in /<name>, and how their responses "
-        "correlate",
+    add_namespace(parser, "the suite ran in")
+    add_tails(
+        parser,
+        "a twin-tail run (sil --tails): each fin in /<name>, and how their responses correlate",
     )
 
 

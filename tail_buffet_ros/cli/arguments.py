@@ -1,4 +1,4 @@
-"""Argument types shared by several commands."""
+"""Options and argument types shared by several commands (one definition each)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,33 @@ def add_export(parser: argparse.ArgumentParser, contents: str, formats: str = "F
     parser.add_argument(
         "--export", type=Path, default=None, metavar=formats, help=f"write {contents}"
     )
+
+
+def add_controller(
+    parser: argparse.ArgumentParser, choices: tuple[str, ...], what: str = "controller"
+) -> None:
+    """``--controller NAME``, one of ``choices`` (default: the config's)."""
+    parser.add_argument(
+        "--controller",
+        choices=choices,
+        default=None,
+        help=f"{what} (default: control.controller of the config)",
+    )
+
+
+def add_namespace(parser: argparse.ArgumentParser, whose: str) -> None:
+    """``--namespace /NS``: the suite's ROS namespace (``whose``: of what, in the help)."""
+    parser.add_argument(
+        "--namespace",
+        type=namespace_argument,
+        default=interface.NAMESPACE,
+        help=f"ROS namespace {whose} (default: {interface.NAMESPACE})",
+    )
+
+
+def add_tails(parser: argparse.ArgumentParser, help: str) -> None:
+    """``--tails A,B``: a twin-tail run, each fin in /<name> (:func:`tails_argument`)."""
+    parser.add_argument("--tails", type=tails_argument, default=(), metavar="A,B", help=help)
 
 
 def namespace_argument(text: str) -> str:

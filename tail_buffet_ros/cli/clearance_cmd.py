@@ -9,6 +9,7 @@ from typing import Any
 
 from ..controllers import OUTPUT_CONTROLLER_NAMES
 from ..quality import warn
+from .arguments import add_controller
 from .control_cmd import with_controller
 
 #: Random draws of the set besides its 16 corners, and the workers, by default.
@@ -18,12 +19,7 @@ DEFAULT_WORKERS = 2
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``clearance``."""
-    parser.add_argument(
-        "--controller",
-        choices=OUTPUT_CONTROLLER_NAMES,
-        default=None,
-        help="controller (default: control.controller of the config)",
-    )
+    add_controller(parser, OUTPUT_CONTROLLER_NAMES)
     parser.add_argument(
         "--points",
         type=int,

@@ -10,8 +10,8 @@ from typing import Any, TYPE_CHECKING
 
 from ..controllers import CONTROLLERS
 from ..config.tail import TailConfig
-from .arguments import add_export
-from ..metrics import reduction, three_sigma
+from .arguments import add_controller, add_export
+from ..metrics import reduction_pct, three_sigma
 from ..quality import warn
 
 if TYPE_CHECKING:
@@ -32,12 +32,7 @@ def with_controller(cfg: TailConfig, name: str | None) -> TailConfig:
 
 
 def _add_controller_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--controller",
-        choices=tuple(CONTROLLERS),
-        default=None,
-        help="controller (default: control.controller of the config)",
-    )
+    add_controller(parser, tuple(CONTROLLERS))
 
 
 def add_design_arguments(parser: argparse.ArgumentParser) -> None:
@@ -125,7 +120,7 @@ def design_summary(cfg: TailConfig, problem: ControlProblem, tuned: Tuned) -> di
         "lyapunov_rms_closed": tuned.stats.rms_A,
         "reduction_pct": 100 * tuned.reduction,
         "continuous_reduction_pct": (
-            100 * reduction(problem.rms_open, cont.rms_A) if cont and cont.stable else None
+            reduction_pct(problem.rms_open, cont.rms_A) if cont and cont.stable else None
         ),
         "continuous_max_3sigma_voltage": cont.max_3sigma_V if cont and cont.stable else None,
         "max_3sigma_voltage": tuned.stats.max_3sigma_V,

@@ -22,7 +22,7 @@ from ..exceptions import SilError
 from ..config.tail import default_config_path
 from ..nodes.ros_env import fifo_permitted, random_domain_id
 from ..controllers import OUTPUT_CONTROLLER_NAMES
-from .arguments import namespace_argument, tails_argument
+from .arguments import add_controller, add_namespace, add_tails
 from .. import interface
 
 log = logging.getLogger(__name__)
@@ -50,27 +50,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--closed-loop-s", type=float, default=12.0, metavar="S", help="plant seconds, control on"
     )
-    parser.add_argument(
-        "--controller",
-        choices=OUTPUT_CONTROLLER_NAMES,
-        default=None,
-        help="output controller (default: control.controller of the config)",
-    )
+    add_controller(parser, OUTPUT_CONTROLLER_NAMES, "output controller")
     parser.add_argument(
         "--seed", type=int, default=None, help="noise seed (default: simulation.seed)"
     )
-    parser.add_argument(
-        "--namespace",
-        type=namespace_argument,
-        default=interface.NAMESPACE,
-        help=f"ROS namespace of the three nodes (default: {interface.NAMESPACE})",
-    )
-    parser.add_argument(
-        "--tails",
-        type=tails_argument,
-        default=(),
-        metavar="A,B",
-        help="twin tails: a plant and a controller per fin, in /<name> (e.g. left,right), their "
+    add_namespace(parser, "of the three nodes")
+    add_tails(
+        parser,
+        "twin tails: a plant and a controller per fin, in /<name> (e.g. left,right), their "
         "buffet loads of coherence simulation.fin_coherence, one recorder",
     )
     parser.add_argument(

@@ -42,7 +42,7 @@ from .tail_design import (
     spillover_check,
     tuned_controller,
 )
-from .tuning import open_loop_rms, tune
+from .tuning import open_loop_rms, tune_to
 
 log = logging.getLogger(__name__)
 
@@ -203,13 +203,12 @@ def _lqr_bound(cfg: TailConfig, problem) -> float | None:
     c = cfg.control
     evaluate = design_evaluation(cfg)
     rms_open = open_loop_rms(problem.plant, evaluate)
-    tuned = tune(
+    tuned = tune_to(
+        c,
         problem.plant,
         "lqr",
-        c.voltage_limit,
-        c.rho_grid.values()[::2],  # every other weight: the root-finder finds the boundary
-        c.sensor_noise,
         rms_open,
+        rho_grid=c.rho_grid.values()[::2],  # every other weight: the root-finder finds the edge
         tolerance=SCREEN_TOLERANCE,
         evaluate=evaluate,
     )

@@ -17,7 +17,7 @@ import numpy as np
 from ..config.tail import TailConfig
 from .tail_design import ControlProblem
 from .plant import Plant
-from .tuning import tune
+from .tuning import tune_to
 
 log = logging.getLogger(__name__)
 
@@ -62,14 +62,8 @@ def reduction_with(
 ) -> float:
     """Tuned ``sof`` rms reduction at A with sensors at ``xy``."""
     plant = with_sensors(problem, xy)
-    tuned = tune(
-        plant,
-        "sof",
-        config.control.voltage_limit,
-        rho_grid,
-        config.control.sensor_noise,
-        problem.rms_open,
-        tolerance=PLACEMENT_TOLERANCE,
+    tuned = tune_to(
+        config.control, plant, "sof", problem.rms_open, rho_grid, tolerance=PLACEMENT_TOLERANCE
     )
     return float(tuned.reduction) if tuned.feasible else float("nan")
 

@@ -46,7 +46,7 @@ def compare(config, problem, check) -> list[dict[str, Any]]:
     spillover plant (what the requirements hold), and the worst spectral radius at the set's
     corners (``check``: a ``requirements.RequirementCheck``)."""
     from .tail_design import design_evaluation, design_margins, design_sampling, robust_weights
-    from .tuning import tune
+    from .tuning import tune_to
 
     c, plant = config.control, problem.plant
     evaluate, margins = design_evaluation(config), design_margins(config)
@@ -56,12 +56,10 @@ def compare(config, problem, check) -> list[dict[str, Any]]:
     big = check.spillover_problem()
 
     def tuned(name: str, robust: RobustWeights | None) -> Tuned:
-        return tune(
+        return tune_to(
+            c,
             plant,
             name,
-            c.voltage_limit,
-            c.rho_grid.values(),
-            c.sensor_noise,
             rms_open,
             evaluate=evaluate,
             sampling=sampling,

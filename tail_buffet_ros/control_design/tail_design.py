@@ -13,7 +13,7 @@ import numpy as np
 from ..aero.model import AeroModel, build_aero_model
 from ..buffet.model import BuffetModel, build_buffet_model
 from ..io import cache
-from ..metrics import reduction
+from ..metrics import reduction, reduction_pct
 from ..parallel import in_background
 from ..config.tail import TailConfig, sections_text
 from ..quality import warn
@@ -27,7 +27,7 @@ from .requirements import RequirementCheck
 from .synthesis import design
 from .controller import Controller, RobustWeights, Sampling
 from .budgets import spend_budgets
-from .tuning import Tuned, hold_to, open_loop_rms, tune
+from .tuning import Tuned, hold_to, open_loop_rms, tune_to
 from .uncertainty import config_errors, parameter_directions
 
 log = logging.getLogger(__name__)
@@ -176,16 +176,7 @@ def tuned_controller(
             robust=robust_weights(config, problem) if controller_kind(name).robust else None,
         )
         with spillover_fit_ahead(config, name):  # needed by the requirements, on the 2nd core
-            tuned = tune(
-                problem.plant,
-                name,
-                c.voltage_limit,
-                c.rho_grid.values(),
-                c.sensor_noise,
-                rms_open,
-                beyond=TRADEOFF_BEYOND,
-                **kw,
-            )
+            tuned = tune_to(c, problem.plant, name, rms_open, beyond=TRADEOFF_BEYOND, **kw)
             if c.voltage_budgets == "per_patch":
                 tuned = spend_budgets(
                     problem.plant, tuned, c.voltage_limit, c.sensor_noise, rms_open, **kw
@@ -357,6 +348,6 @@ def spillover_check(
         "max_real_eigenvalue": float(np.max(lam.real)),
         "rms_open": rms_open,
         "rms_closed": st.rms_A,
-        "reduction_pct": 100 * reduction(rms_open, st.rms_A) if st.stable else None,
+        "reduction_pct": reduction_pct(rms_open, st.rms_A) if st.stable else None,
         "max_3sigma_voltage": st.max_3sigma_V if st.stable else None,
     }

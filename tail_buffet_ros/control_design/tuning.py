@@ -250,6 +250,13 @@ def tune(
     return Tuned(*best, _by_weight(curve), True, rms_open=rms_open, bound=bound)
 
 
+def tune_to(control, plant: Plant, name: str, rms_open: float, rho_grid=None, **kw) -> Tuned:
+    """:func:`tune` to a tail's ``control`` settings (its voltage limit, sensor noise and, unless
+    ``rho_grid`` is given, its weight grid)."""
+    grid = control.rho_grid.values() if rho_grid is None else rho_grid
+    return tune(plant, name, control.voltage_limit, grid, control.sensor_noise, rms_open, **kw)
+
+
 #: The upper gain margin (factor on the actuators' effectiveness) a design keeps where stability
 #: bounds the control before the voltage limit: +6 dB, the aeroservoelastic gain margin of
 #: MIL-A-8870C. The plain boundary search ends on the stability edge there, where a design's
@@ -297,14 +304,14 @@ def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) ->
                 f"chosen (rho = {best[0].rho:.3g}) is near its stability edge"
             )
             return best
-    x_lo = np.log(lo[0].rho)
-    for _ in range(MARGIN_STEPS):
-        x = 0.5 * (x_lo + x_hi)
-        t = attempt(float(np.exp(x)), lo[0].K if warm_start else None)
-        if ok(t) and t[2] >= lo[2]:
-            lo, x_lo = t, x
-        else:
-            x_hi = x
+    lo = _bisect_log_rho(
+        lambda rho, good: attempt(rho, good[0].K if warm_start else None),
+        lambda t, good: ok(t) and t[2] >= good[2],
+        lo,
+        np.log(lo[0].rho),
+        x_hi,
+        MARGIN_STEPS,
+    )
     log.info(
         "control: %s: stability bounds the control before the voltage limit; tuned to a "
         "%.0f dB gain margin at rho = %.3g",
@@ -313,6 +320,21 @@ def _margin_bounded(attempt, excess, keeps, best, rho_over, rhos, warm_start) ->
         lo[0].rho,
     )
     return lo
+
+
+def _bisect_log_rho(attempt, takes, good, x_good: float, x_bad: float, steps: int) -> tuple:
+    """The heaviest design that ``takes`` (t, good) accepts between the weights exp(x_good)
+    (``good``, accepted) and exp(x_bad) (refused), by bisection of log rho ``steps`` times;
+    ``attempt`` (rho, good) designs at rho (warm-started from ``good`` where it may). The one
+    search of both the margin bound (:func:`_margin_bounded`) and :func:`hold_to`."""
+    for _ in range(steps):
+        x = 0.5 * (x_good + x_bad)
+        t = attempt(float(np.exp(x)), good)
+        if takes(t, good):
+            good, x_good = t, x
+        else:
+            x_bad = x
+    return good
 
 
 def _beyond(attempt, rhos, over, warm_start) -> None:
@@ -409,13 +431,14 @@ def hold_to(
             tuned, controller=lightest[0], stats=lightest[1], reduction=lightest[2], bound="unmet"
         )
     x_ok, best = found
-    for _ in range(steps):
-        x = 0.5 * (x_ok + x_bad)
-        t = attempt(float(np.exp(x)))
-        if t is not None and accept(t[0]):
-            x_ok, best = x, t
-        else:
-            x_bad = x
+    best = _bisect_log_rho(
+        lambda rho, good: attempt(rho),
+        lambda t, good: t is not None and accept(t[0]),
+        best,
+        x_ok,
+        x_bad,
+        steps,
+    )
     log.info(
         "control: %s held to the requirements at rho = %.3g: %.1f %% (the voltage limit's "
         "design: %.1f %%)",

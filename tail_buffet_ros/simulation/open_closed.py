@@ -13,7 +13,7 @@ from ..control_design.performance import Statistics
 from ..control_design.tail_design import ControlProblem
 from ..control_design.tuning import Tuned
 from ..config.tail import TailConfig
-from ..metrics import first_mode_band, peak_reduction_pct, reduction
+from ..metrics import first_mode_band, peak_reduction_pct, reduction_pct, rms
 from ..quality import warn
 from .windowed import FastResult, WindowedLoop
 from .integrate import white_noise
@@ -42,16 +42,16 @@ class LoopComparison:
 
     @property
     def reduction_pct(self) -> float:
-        return 100 * reduction(self.rms["open"], self.rms["closed"])
+        return reduction_pct(self.rms["open"], self.rms["closed"])
 
     @property
     def exact_reduction_pct(self) -> float:
-        return 100 * reduction(self.exact["open"].rms_A, self.exact["closed"].rms_A)
+        return reduction_pct(self.exact["open"].rms_A, self.exact["closed"].rms_A)
 
     @property
     def closed_rms_voltage(self) -> np.ndarray:
         """Simulated rms voltage of each patch after the settling time (V)."""
-        return np.sqrt(np.mean(self.runs["closed"].V[self.settle_samples :] ** 2, axis=0))
+        return rms(self.runs["closed"].V[self.settle_samples :], axis=0)
 
 
 def compare_loops(
@@ -98,6 +98,6 @@ def compare_loops(
         loops=loops,
         runs=runs,
         exact=exact,
-        rms={k: float(np.sqrt(np.mean(r.z_A[settle:] ** 2))) for k, r in runs.items()},
+        rms={k: float(rms(r.z_A[settle:])) for k, r in runs.items()},
         peak_reduction_pct=peak_reduction_pct(band, psd["open"], psd["closed"], f1),
     )

@@ -129,7 +129,7 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
     from ..control_design.tuning import open_loop_rms
     from ..control_design.tail_design import design_evaluation, design_margins
     from ..control_design.uncertainty import perturbed_plant
-    from ..metrics import reduction
+    from ..metrics import reduction_pct
     from ..control_design.margins import gain_db
 
     models = _Models.of(config)
@@ -143,7 +143,7 @@ def evaluate_point(config: TailConfig, controller, error) -> dict[str, Any]:
         rms_open = open_loop_rms(plant, evaluate)
         dm = margins.disk_margins(plant, controller, output=False).input_simultaneous
         row.update(
-            reduction_pct=100 * reduction(rms_open, st.rms_A),
+            reduction_pct=reduction_pct(rms_open, st.rms_A),
             max_3sigma_voltage=st.max_3sigma_V,
             gain_margin_db=gain_db(margins.gain_margin(plant, controller)),
             disk_margin_db=dm.gain_db,

@@ -191,7 +191,7 @@ def _figures(
         tuned_controller,
     )
     from ..io import cache
-    from ..metrics import reduction, three_sigma
+    from ..metrics import reduction, reduction_pct, three_sigma
     from ..structure.modal import Structure
 
     cfg = point_config(base, point)
@@ -237,7 +237,7 @@ def _figures(
         "spillover_stable": spill["stable"] if spill.get("evaluated") else None,
         "rms_open": rms_open,
         "rms_closed": st.rms_A if st.stable else None,
-        "reduction_pct": 100 * reduction(rms_open, st.rms_A) if st.stable else None,
+        "reduction_pct": reduction_pct(rms_open, st.rms_A) if st.stable else None,
         "max_3sigma_voltage": st.max_3sigma_V if st.stable else None,
         "saturation_fraction": saturation_fraction(st.rms_V, cfg.control.voltage_limit),
         "delay_margin_s": margins["delay_margin_s"],

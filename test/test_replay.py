@@ -1,4 +1,5 @@
-"""``tail-buffet analyze``: replay statistics of a synthetic recording with known answers (no DDS).
+"""``tail-buffet analyze`` (``analysis.replay``, ``analysis.recording``): replay statistics of a
+synthetic recording with known answers (no DDS).
 
 The recording mimics the nodes' contract at 1 kHz for 10 s: z_A a 10 Hz sine with amplitude A1
 before the switch at 4 s and A2 after, plus seeded white noise; applied voltages zero before the

@@ -8,7 +8,8 @@
         pair.delete()
 
 Each namespace has only ``lo`` (up) and its end of the veth pair, with a /30 address of
-10.231.<n>.0/30 (``.1`` in a, ``.2`` in b) and no other route: nothing a process inside sends can
+10.231.<n>.0/30 (``.1`` in a, ``.2`` in b), the other end's MAC known (no ARP: see
+``know_neighbours``) and no other route: nothing a process inside sends can
 reach anything but the other namespace. ``netns_available()`` tells whether this machine lets
 us do it (root, ``ip netns add`` works). Namespaces left by an earlier run (``tbr*`` with the
 same names) are deleted before creating; ``delete_leftovers()`` removes the pairs of this
@@ -117,11 +118,30 @@ class NetnsPair:
                 dev = pair.veth[side]
                 _ip("-n", pair.ns[side], "addr", "add", f"{pair.addr[side]}/30", "dev", dev)
                 _ip("-n", pair.ns[side], "link", "set", dev, "up")
+            pair.know_neighbours()
             pair.wait_up()
         except Exception:
             pair.delete()
             raise
         return pair
+
+    def know_neighbours(self) -> None:
+        """Each end knows the other's MAC for good (a permanent neighbour entry, as on a
+        point-to-point cable): no ARP across the link (set again after each ``link("up")``).
+        Without it the link's return waited,
+        in 1 of 6 cuts here, for ARP's retransmission a second later (the first request, sent
+        as the link came up, was lost; ``ip monitor neigh``: REACHABLE 1.000 s after UP) and
+        the plant applied answers 1.00-1.10 s after the link's return instead of 0-13 ms: the
+        kernel's wait, not the loop's."""
+        mac = {}
+        for side in "ab":
+            out = _ip("-n", self.ns[side], "-o", "link", "show", self.veth[side]).stdout
+            mac[side] = re.search(r"link/ether (\S+)", out).group(1)
+        for side, other in (("a", "b"), ("b", "a")):
+            _ip(
+                "-n", self.ns[side], "neigh", "replace", self.addr[other], "lladdr", mac[other],
+                "dev", self.veth[side], "nud", "permanent",
+            )  # fmt: skip
 
     def command(self, side: str, argv: list[str]) -> list[str]:
         """``argv`` run inside namespace ``side``."""
@@ -139,13 +159,16 @@ class NetnsPair:
         """Set the veth end of ``side`` down or up (down on one end cuts both directions)."""
         assert state in ("up", "down")
         _ip("-n", self.ns[side], "link", "set", self.veth[side], state)
+        if state == "up":  # a device set down lost its neighbour entries, permanent ones too
+            self.know_neighbours()
 
-    def wait_up(self, timeout_s: float = LINK_UP_TIMEOUT_S) -> int:
+    def wait_up(self, timeout_s: float = LINK_UP_TIMEOUT_S, down_at_ns: int | None = None) -> int:
         """Until both veth ends are operationally UP (bounded; RuntimeError naming the states);
-        when the link was last seen not up (wall clock, ns): its return is no earlier, so a
-        delay measured from there is not shortened by the polling."""
+        when the link was last known not up (wall clock, ns; ``down_at_ns``: a time it was, as
+        before ``link("up")``): its return is no earlier, so a delay measured from there is not
+        shortened by the polling."""
         deadline = time.monotonic() + timeout_s
-        not_up_ns = time.time_ns()
+        not_up_ns = time.time_ns() if down_at_ns is None else down_at_ns
         while (states := {s: self.link_state(s) for s in "ab"}) != {"a": "UP", "b": "UP"}:
             if time.monotonic() > deadline:
                 raise RuntimeError(f"veth not up after {timeout_s:g} s: {states}")

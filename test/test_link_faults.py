@@ -409,7 +409,7 @@ def test_link_cut_between_namespaces(tmp_path, models, loop_rate):
         time.sleep(FAULT_S)
         asked_ns = time.time_ns()
         pair.link("up", "b")
-        up_ns = pair.wait_up()  # the link's return, as the kernel carried it out
+        up_ns = pair.wait_up(down_at_ns=asked_ns)  # the link's return, as the kernel did it
         print(f"link up {(up_ns - asked_ns) * 1e-9:.3f} s after it was set up")
         nodes.finish()
     finally:

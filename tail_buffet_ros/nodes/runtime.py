@@ -78,9 +78,11 @@ STATUS_OFFERED_QOS = _qos(STATUS_QOS.depth, DurabilityPolicy.TRANSIENT_LOCAL)
 #: writer has repaired every sample it missed, and what a cut link missed is a second of
 #: history (the writers keep HISTORY_DEPTH for the recorder). After a 1 s cut between two
 #: network namespaces (test_link_faults, 1 kHz) the plant applied answers again 68-71 ms after
-#: the link's return with a reliable reader and once 1.10 s (1 in 4 cuts), and 2-12 ms with
-#: this one (6 of 6 cuts). No loss goes unseen: the stamps count what was lost, the lockstep
-#: plant re-sends a sample left unanswered and the controller answers it again (``REPEAT``).
+#: the link's return with a reliable reader, 0-14 ms with this one (the 1.0-1.1 s seen with
+#: either in about 1 of 6 cuts was ARP's retransmission on the veth, not DDS: test/netns.py
+#: gives the pair permanent neighbour entries, 0 of 18 cuts since). No loss goes unseen: the
+#: stamps count what was lost, the lockstep plant re-sends a sample left unanswered and the
+#: controller answers it again (``REPEAT``).
 #: Shallow, since an answer more than a few samples old is never applied: a flood then costs a
 #: bounded queue, and a paused node wakes up to a short backlog. VOLATILE: a sample or command
 #: published before the reader matched is never handed to the loop.

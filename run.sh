@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # tail_buffet_ros: one script for a fresh machine.
 #   ./run.sh          set up .venv (pinned requirements) and run the main job on the default tail
+#                     (a short summary at the end, out/report.html; -v: every stage's output)
 #   ./run.sh test     set up .venv and run the whole test suite (what CI runs)
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -33,16 +34,38 @@ case "$mode" in
     ;;
   main)
     shift || true
+    verbose=0
+    if [ "${1:-}" = "-v" ]; then verbose=1; shift; fi
+    # The report's provenance names the commit of the checkout installed into the venv.
+    TAIL_BUFFET_COMMIT=$(git rev-parse HEAD 2>/dev/null || true)
+    export TAIL_BUFFET_COMMIT
+    # One stage: its figures in out/<stage>/summary.json, its output in out/<stage>/log.txt
+    # (on the terminal with -v), one line here.
+    stage() {
+      local name=$1 t0=$SECONDS
+      shift
+      mkdir -p "out/$name"
+      if [ "$verbose" = 1 ]; then
+        "$VENV/bin/tail-buffet" "$name" --out "out/$name" "$@" || exit $?
+      elif ! "$VENV/bin/tail-buffet" "$name" --out "out/$name" "$@" >"out/$name/log.txt" 2>&1; then
+        tail -n 20 "out/$name/log.txt" >&2
+        echo "run.sh: $name failed (its output: out/$name/log.txt)" >&2
+        exit 1
+      fi
+      echo "run.sh: $name done in $((SECONDS - t0)) s" >&2
+    }
     # Structure (Eqs. 1-17), aeroelasticity (18-30), buffet loads (31-53), control (54-63).
-    "$VENV/bin/tail-buffet" model --out out/model "$@"
-    "$VENV/bin/tail-buffet" aero --out out/aero "$@"
-    "$VENV/bin/tail-buffet" buffet --out out/buffet "$@"
-    "$VENV/bin/tail-buffet" design --out out/design "$@"
-    "$VENV/bin/tail-buffet" simulate --out out/simulate "$@"
+    stage model "$@"
+    stage aero "$@"
+    stage buffet "$@"
+    stage design "$@"
+    stage simulate "$@"
     # The design checked over the tail's uncertainty set on a local Dask cluster (the verdict).
-    "$VENV/bin/tail-buffet" clearance --out out/clearance "$@"
+    stage clearance "$@"
     # The controller in a real ROS 2 loop (plant, controller, recorder nodes; MCAP; analysis).
-    exec "$VENV/bin/tail-buffet" sil --out out/sil "$@"
+    stage sil "$@"
+    # One page for a design review: every figure beside its target, every plot, the provenance.
+    exec "$VENV/bin/tail-buffet" report out
     ;;
   *)
     echo "usage: ./run.sh [main|test] [extra args]" >&2

@@ -10,7 +10,10 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
-    package_data={f"{PACKAGE}.nodes": ["fastdds_loop.xml"]},
+    package_data={
+        f"{PACKAGE}.nodes": ["fastdds_loop.xml"],
+        f"{PACKAGE}.analysis": ["report.css", "report_check.js"],
+    },
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -58,3 +58,9 @@ def peak_reduction_pct(
 
     band = np.abs(f - f1) <= FIRST_MODE_BAND * f1 * (1 + 1e-12)  # the band's own edges in
     return float(100 * (1 - g_closed[band].max() / g_open[band].max()))
+
+
+#: The real-time loop's targets (the plant's figures over a run): a tick applying the previous
+#: command instead of the answer to its own sample (stale) at most 0.1 % of ticks, a command
+#: missing its deadline at most 0.05 %.
+REALTIME_TARGETS = {"stale_tick_fraction": 1e-3, "deadline_miss_fraction": 5e-4}

@@ -140,6 +140,18 @@ def coarse_aero_yaml(path: Path, raw: dict, k_max: float = 4.0) -> Path:
     return path
 
 
+def coarse_control_yaml(path: Path, raw: dict) -> Path:
+    """:func:`coarse_aero_yaml` with a coarse weight grid and one weight for all patches (the
+    command line's tests: the budgets are test_tuning's, a third of the tuning time)."""
+    coarse_aero_yaml(path, raw)
+    out = yaml.safe_load(path.read_text())
+    out["control"] = dict(
+        raw["control"], rho_grid={"min": 1e-13, "max": 1e-6, "n": 12}, voltage_budgets="shared"
+    )
+    path.write_text(yaml.safe_dump(out))
+    return path
+
+
 def coarse_aero_config(raw: dict, sweep_le_deg: float | None = None, **aero) -> TailConfig:
     """The default tail on coarse structural and aerodynamic grids (seconds to build)."""
     geometry = dict(raw["geometry"])

@@ -14,7 +14,7 @@ from tail_buffet_ros.aero.rfa import entry_weights, weighted_error
 from tail_buffet_ros.cli.main import main
 from tail_buffet_ros.structure import fe_model
 
-from conftest import coarse_aero_yaml, raw_with
+from conftest import coarse_aero_yaml, coarse_control_yaml, raw_with
 
 
 @pytest.fixture()
@@ -144,20 +144,7 @@ def test_bad_buffet_file_exits_2(tmp_path, default_raw, capsys):
 
 @pytest.fixture()
 def coarse_control_config(tmp_path, default_raw):
-    raw = raw_with(default_raw, mesh={"n_chord": 10, "n_span": 10})
-    raw["aero"] = dict(
-        raw["aero"],
-        panels={"n_chord": 8, "n_span": 6},
-        reduced_frequencies={"k_min": 0.001, "k_max": 4.0, "n": 12, "spacing": "log"},
-    )
-    # One weight for all patches: the command line is under test here, the budgets in
-    # test_tuning (a third of the tuning time).
-    raw["control"] = dict(
-        raw["control"], rho_grid={"min": 1e-13, "max": 1e-6, "n": 12}, voltage_budgets="shared"
-    )
-    path = tmp_path / "coarse_control.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    return path
+    return coarse_control_yaml(tmp_path / "coarse_control.yaml", default_raw)
 
 
 @pytest.mark.parametrize("suffix", [".npz", ".mat"])

@@ -30,6 +30,38 @@ def save(fig, path: Path) -> Path:
     return path
 
 
+#: Beside a PNG whose curves are worth zooming into (PSDs, a latency histogram): their data, which
+#: ``tail-buffet report`` draws as an interactive plot. Suffix of that file.
+PLOT_DATA = ".plot.json"
+
+
+def save_data(
+    path: Path,
+    series: Sequence[dict],
+    x_label: str,
+    y_label: str,
+    log_y: bool = True,
+    kind: str = "lines",
+) -> Path:
+    """Write the curves of the figure ``path`` (``series``: dicts of name, x, y, and optionally
+    dash) to ``path`` with :data:`PLOT_DATA` for the report (``kind``: lines or bars)."""
+    import json
+
+    out = path.with_suffix(PLOT_DATA)
+    data = {
+        "x_label": x_label,
+        "y_label": y_label,
+        "log_y": log_y,
+        "kind": kind,
+        "series": [
+            {**s, "x": np.asarray(s["x"]).tolist(), "y": np.asarray(s["y"]).tolist()}
+            for s in series
+        ],
+    }
+    out.write_text(json.dumps(data))
+    return out
+
+
 def planform(
     ax, outline: np.ndarray, patches: Sequence[np.ndarray], points: dict[str, tuple[float, float]]
 ) -> None:

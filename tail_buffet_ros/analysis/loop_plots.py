@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .figure import planform, pyplot, save
+from .figure import planform, pyplot, save, save_data
 
 
 def plot_tradeoff(
@@ -129,9 +129,14 @@ def plot_psd_open_closed(
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.2))
+    series = []
     for label, z in (("open", z_open), ("closed", z_closed)):
         f, G = scipy.signal.welch(z, fs=1 / dt, nperseg=min(len(z), 4096))
         (line,) = ax.semilogy(f, G / 2, lw=0.8, label=f"{label} loop (simulated)")
+        series += [
+            {"name": f"{label} loop (simulated)", "x": f, "y": G / 2},
+            {"name": f"{label} loop (exact)", "x": f_exact, "y": exact[label], "dash": "dash"},
+        ]
         ax.semilogy(
             f_exact,
             exact[label],
@@ -147,6 +152,7 @@ def plot_psd_open_closed(
     ax.set_ylabel("S_zz (m^2 s/rad, two-sided)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
+    save_data(path, series, "frequency (Hz)", "S_zz (m^2 s/rad, two-sided)")
     return save(fig, path)
 
 
@@ -221,6 +227,9 @@ def plot_replay_psd(
     fig, ax = plt.subplots(figsize=(8, 4.2))
     for label, g in spectra.items():
         ax.semilogy(f[1:], g[1:], lw=0.8, label=label)  # no DC bin: the mean is removed
+    keep = (f > 0) & (f <= 200.0)
+    series = [{"name": label, "x": f[keep], "y": g[keep]} for label, g in spectra.items()]
+    save_data(path, series, "frequency (Hz)", "G_zz (m^2/Hz, one-sided)")
     if first_mode_hz is not None:
         ax.axvline(
             first_mode_hz, color="grey", lw=0.8, ls=":", label=f"first mode {first_mode_hz:.2f} Hz"
@@ -237,7 +246,10 @@ def plot_latency_histogram(path: Path, latencies_s: np.ndarray, p50: float, p99:
     """Histogram of round-trip latencies (log counts) with the median and 99th percentile."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    ax.hist(1e3 * latencies_s, bins=100, log=True, color="C0")
+    counts, edges, _ = ax.hist(1e3 * latencies_s, bins=100, log=True, color="C0")
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    series = [{"name": "commands", "x": centres, "y": counts}]
+    save_data(path, series, "sensor sample to command, as recorded (ms)", "commands", kind="bars")
     for value, label, ls in ((p50, "p50", "--"), (p99, "p99", ":")):
         ax.axvline(1e3 * value, color="k", ls=ls, lw=1.0, label=f"{label} {1e3 * value:.3g} ms")
     ax.set_xlabel("sensor sample to command, as recorded (ms)")

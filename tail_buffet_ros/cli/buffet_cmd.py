@@ -48,7 +48,7 @@ def run_buffet(args: argparse.Namespace) -> dict[str, Any]:
     """Build the buffet model of ``args.tail``; returns the JSON summary."""
     import numpy as np
 
-    from ..buffet.model import build_buffet_model
+    from ..buffet.model import PSD_ERROR_TOLERANCE, build_buffet_model
     from ..buffet.psd_file import write_cross_spectrum
 
     cfg: TailConfig = args.tail
@@ -63,6 +63,7 @@ def run_buffet(args: argparse.Namespace) -> dict[str, Any]:
         "filter_order": b.filter_order,
         "n_states": model.n_states,
         "psd_rel_error": model.psd_rel_error,
+        "psd_rel_error_tolerance": PSD_ERROR_TOLERANCE,  # above it: a warning, the fit is off
         "filters_stable": bool(np.all(model.filters.poles.real < 0)),
         "band_hz": list(b.band_hz),
     }

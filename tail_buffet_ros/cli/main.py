@@ -1,7 +1,9 @@
 """The ``tail-buffet`` command: one subcommand per stage, each reading the same tail config.
 
 Every subcommand takes ``--config PATH`` (default: the packaged ``config/tail_buffet.yaml``),
-``--out DIR`` for artifacts and ``--json`` for a one-object machine-readable summary on stdout.
+``--out DIR`` for artifacts and ``--json`` for a one-object machine-readable summary on stdout;
+with ``--out`` that summary is also ``DIR/summary.json``, with the warnings and the provenance
+(:mod:`..io.provenance`), which ``tail-buffet report`` reads.
 Progress and diagnostics go to stderr. Results that may be unreliable (:mod:`..quality`) are
 printed there as ``WARNING:`` lines and listed under ``warnings`` in the summary; ``--strict``
 makes them exit with :data:`EXIT_WARNINGS`.
@@ -24,8 +26,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..exceptions import ConfigError, DataFileError, DimensionError, SilError
-from ..io import cache
-from ..config.tail import load_config
+from ..io import cache, provenance
+from ..config.tail import default_config_path, load_config
 from ..quality import collected
 from . import (
     aero_cmd,
@@ -37,6 +39,7 @@ from . import (
     model_cmd,
     placement_cmd,
     recover_cmd,
+    report_cmd,
     sil_cmd,
     study_cmd,
 )
@@ -110,6 +113,11 @@ COMMANDS: dict[str, tuple[str, Runner, Callable[[argparse.ArgumentParser], None]
         recover_cmd.run_recover,
         recover_cmd.add_arguments,
     ),
+    "report": (
+        "one self-contained HTML report of a run's folder (figures, targets, plots, provenance)",
+        report_cmd.run_report,
+        report_cmd.add_arguments,
+    ),
 }
 
 
@@ -166,7 +174,9 @@ def one_blas_thread():
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tail-buffet``; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    started = provenance.now()
     logging.basicConfig(
         level=logging.WARNING if args.quiet else logging.INFO,
         stream=sys.stderr,
@@ -194,9 +204,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"tail-buffet: error: {failed}", file=sys.stderr)
         return EXIT_ERROR
     summary["warnings"] = warned
+    if args.out is not None and args.command != "report":  # what `tail-buffet report` reads
+        config_path = args.config if args.config is not None else default_config_path()
+        summary["provenance"] = provenance.provenance(args.command, argv, config_path, started)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
+    elif args.command == "report":
+        print(f"report: {summary['report']}")
     else:
         for key, value in summary.items():
             print(f"{key}: {value}")

@@ -10,7 +10,6 @@ plots in ``OUT``.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import signal
@@ -180,13 +179,14 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
     from ..nodes.supervisor import run_sil  # ROS starts here, not at import
 
     plan = _plan(args, controller)
-    if plan.foxglove_port is not None:  # the layout of this run's channels and namespaces
-        from ..analysis.foxglove_layout import layout_json
+    # The layout of this run's channels and namespaces, for the live view and for opening the
+    # recording in Foxglove afterwards.
+    from ..analysis.foxglove_layout import layout_json
 
-        layout = args.out / "foxglove_layout.json"
-        args.out.mkdir(parents=True, exist_ok=True)
-        layout.write_text(layout_json(cfg, [f.namespace for f in plan.fins]))
-        log.info("sil: Foxglove layout of this run: %s", layout)
+    layout = args.out / "foxglove_layout.json"
+    args.out.mkdir(parents=True, exist_ok=True)
+    layout.write_text(layout_json(cfg, [f.namespace for f in plan.fins]))
+    log.info("sil: Foxglove layout of this run: %s", layout)
     wall_limit = 120.0 + (5.0 if args.mode == "realtime" else 60.0) * plan.duration_s
     previous = signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM as Ctrl-C
     # A fresh key per run, in a folder only this user can enter, gone with the run: no other
@@ -209,9 +209,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
         summary = analyze_tails(plan.mcap, plan.tails, cfg.simulation.settle_s, None, args.out)
         for name, fin in summary["fins"].items():
             _check_samples(fin["n_samples"], planned, f"/{name}: ", plan.mcap, run["logs"])
-        summary = {"mode": args.mode, "controller": controller, **design, **run, **summary}
-        (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        return summary
+        return {"mode": args.mode, "controller": controller, **design, **run, **summary}
     result = analyze(read_recording(plan.mcap, plan.namespace), cfg.simulation.settle_s)
     _check_samples(result.summary["n_samples"], planned, "", plan.mcap, run["logs"])
     summary: dict[str, Any] = {
@@ -226,8 +224,7 @@ def run_sil_command(args: argparse.Namespace) -> dict[str, Any]:
         **result.summary,
     }
     summary["artifacts"] = [str(p) for p in replay_plots(args.out, result)]
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
+    return summary  # written to OUT/summary.json by the command line, with the provenance
 
 
 def _check_samples(n: int, planned: int, fin: str, mcap: Path, logs: str) -> None:

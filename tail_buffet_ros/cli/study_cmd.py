@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import re
 from pathlib import Path
@@ -75,8 +74,7 @@ def run_study_command(args: argparse.Namespace) -> dict[str, Any]:
     artifacts = [args.out / "results.csv", args.out / "summary.json"]
     artifacts += study_plots(study, result.rows, args.out)
     summary["artifacts"] = [str(p) for p in artifacts]
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return summary
+    return summary  # written to OUT/summary.json by the command line, with the provenance
 
 
 def study_plots(study, rows: list[dict[str, Any]], out: Path) -> list[Path]:

@@ -21,6 +21,7 @@ at the first radius over the limit) and the summary every design report carries
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -203,4 +204,5 @@ class RequirementCheck:
             "met": not failed,
             "failed": failed,
             "enforced": r.enforce,
+            "targets": dataclasses.asdict(r),  # control.requirements, as the report shows them
         }

@@ -85,5 +85,18 @@ def test_config_node_and_cli_choices_come_from_the_registry(default_raw, tmp_pat
         assert name in str(err.value)
     field = {f.name: f for f in dataclasses.fields(ControllerParameters)}["controller"]
     choices = field.metadata["choices"]
-    assert set(choices) == {"config", *OUTPUT_CONTROLLER_NAMES}
     assert "lqr" in CONTROLLERS and "lqr" not in choices  # the full-state bound is excluded
+
+
+def test_the_node_offers_exactly_the_designs_that_run_from_the_sensors(plant):
+    """By what each design feeds back, not by the registry's flags: the controller node's
+    choices are the designs whose input is the sensor vector."""
+    field = {f.name: f for f in dataclasses.fields(ControllerParameters)}["controller"]
+    sampling = Sampling(dt=1e-3, delay_samples=1)
+    from_sensors = {
+        name
+        for name in CONTROLLERS
+        if design(plant, name, RHO, sampling=sampling).Dc.shape[1] == plant.C_y.shape[0]
+    }
+    assert set(field.metadata["choices"]) == {"config", *from_sensors}
+    assert set(OUTPUT_CONTROLLER_NAMES) == from_sensors

@@ -47,6 +47,7 @@ def test_help_loads_no_numerical_library():
     assert _loaded("--help") == []
     assert _loaded("design", "--help") == []
     assert _loaded("study", "--help") == []
+    assert _loaded("report", "--help") == []
 
 
 def test_an_argument_error_loads_no_numerical_library():

@@ -162,9 +162,13 @@ def test_a_missed_target_a_warning_and_a_stage_not_run_are_shown(tmp_path):
     assert count.split()[1] == "1" and "over the voltage limit" in lines[-1]
 
 
-def test_an_empty_folder_is_a_clear_error(tmp_path, capsys):
+def test_an_empty_folder_or_a_broken_summary_is_a_clear_error(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "no stage summary found" in capsys.readouterr().err
+    (tmp_path / "design").mkdir()
+    (tmp_path / "design" / "summary.json").write_text('{"controller": "rdl')  # cut short
+    assert main(["report", str(tmp_path)]) == 2
+    assert "design/summary.json: not readable" in capsys.readouterr().err
 
 
 def _chromium(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:

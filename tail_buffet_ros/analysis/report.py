@@ -411,15 +411,26 @@ def read_stages(out: Path) -> list[StageResult]:
     for stage in STAGES:
         folder = out / stage.folder
         path = folder / "summary.json"
-        summary = json.loads(path.read_text()) if path.is_file() else None
+        summary = _read_json(path) if path.is_file() else None
         r = StageResult(stage, summary)
         if summary is not None:
             r.figures = stage.figures(summary)
             r.images = sorted(folder.glob("*.png"))
             for p in sorted(folder.glob(f"*{PLOT_DATA}")):
-                r.plots.append((p, json.loads(p.read_text())))
+                r.plots.append((p, _read_json(p)))
         results.append(r)
     return results
+
+
+def _read_json(path: Path) -> dict:
+    """A stage's JSON file; a ValueError naming it when it is not one (cut short, edited)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not readable as the stage's JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a JSON object")
+    return data
 
 
 def warnings_of(results: list[StageResult]) -> list[tuple[str, str]]:

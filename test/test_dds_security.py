@@ -2,13 +2,13 @@
 
 The Fast DDS of the wheels (``ros_fastrtps`` 2.14.5, ``rmw_fastrtps_cpp`` 8.4.3) is built without
 ``-DSECURITY=ON``, and no ``sros2`` package exists on PyPI. These tests pin down what happens, so
-that the README's statement stays true, and tell us when it stops being true:
+that the statement of docs/realtime-and-faults.md stays true, and tell us when it stops being true:
 
 - the library lacks the DDS-Security builtin plugins (``builtin.PKI-DH``,
   ``builtin.Access-Permissions``, ``builtin.AES-GCM-GMAC``) and carries the code path of a build
   without security; rmw_fastrtps carries its "no security libraries" branch. **When a wheel with
   security appears, test_fast_dds_in_the_venv_lacks_the_security_plugins fails**: then revisit
-  the README and these tests;
+  docs/realtime-and-faults.md and these tests;
 - with a valid keystore (made here with openssl: CA, enclave identity, signed governance and
   permissions, the sros2 layout) and ``ROS_SECURITY_ENABLE=true``, ``rclpy.init()`` finds the
   enclave but creating any node fails, in ``Enforce`` and in ``Permissive`` mode alike, with

@@ -79,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"(default: {DEFAULT_PRIORITY} in realtime mode where this process may use real-time "
         "scheduling, else 0)",
     )
-    # Defaults as measured by bench/loop_latency.py (README, "Real-time execution"): what
+    # Defaults as measured by bench/loop_latency.py (docs/realtime-and-faults.md): what
     # helped on two cores is on, what did not is there to try on other machines.
     parser.add_argument(
         "--lock-memory",

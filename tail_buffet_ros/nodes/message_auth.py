@@ -1,8 +1,9 @@
 """Who may command: sensor samples and voltage commands signed with a shared key (HMAC-SHA256).
 
 DDS-Security (SROS2) would be the ROS way, but the PyPI Fast DDS is built without its plugins
-(see the README), and rclpy 7.1.6 hands a subscriber no publisher identity (its message info has
-timestamps and sequence numbers only), so on an open domain any process can publish commands.
+(see docs/realtime-and-faults.md), and rclpy 7.1.6 hands a subscriber no publisher identity
+(its message info has timestamps and sequence numbers only), so on an open domain any process
+can publish commands.
 Hand-written here therefore: the plant and the controller share a secret key file; every sample
 and command carries ``header.frame_id = "<session>:<mac>"``, where the session is 16 hex digits
 drawn by the plant at start and echoed by the controller (a command recorded in an earlier run

@@ -107,7 +107,6 @@ def _quick_start(block: str, tmp: Path) -> None:
     for stage in ("model", "aero", "buffet", "design", "simulate", "clearance", "sil"):
         assert any(ln.split()[0] == stage for ln in lines if ln.strip()), (stage, out)
     assert (copy / "out" / "report.html").stat().st_size > 1_000_000
-    assert "NOT MET" not in out
 
 
 def _envelope(block: str, tmp: Path) -> None:

@@ -157,7 +157,8 @@ def test_a_missed_target_a_warning_and_a_stage_not_run_are_shown(tmp_path):
     assert by_label["largest 3-sigma voltage"][3] == "NOT MET"
     assert by_label["common-mode gain margin"][3] == "met"
     lines = headline(tmp_path)
-    assert any("NOT MET" in line for line in lines)
+    design = next(line for line in lines if line.split()[0] == "design")
+    assert "3-sigma 640 V NOT MET" in design  # a missed target is in the short summary
     count = next(line for line in lines if line.split()[0] == "warnings")
     assert count.split()[1] == "1" and "over the voltage limit" in lines[-1]
 

@@ -454,6 +454,9 @@ def headline(out: Path, results: list[StageResult] | None = None) -> list[str]:
             if f is not None:
                 verdict = "" if f.met is None else (" ok" if f.met else " NOT MET")
                 parts.append(f"{short} {f.value}{verdict}".strip())
+        shown = {key for key, _ in r.stage.headline}
+        parts += [f"{f.label} {f.value} NOT MET" for f in r.figures if f.met is False
+                  and f.key not in shown]  # a missed target is never left out  # fmt: skip
         lines.append(f"  {r.stage.folder:<10} " + ", ".join(parts))
     warned = warnings_of(results)
     lines.append(f"  {'warnings':<10} {len(warned) or 'none'}")

@@ -63,4 +63,8 @@ def peak_reduction_pct(
 #: The real-time loop's targets (the plant's figures over a run): a tick applying the previous
 #: command instead of the answer to its own sample (stale) at most 0.1 % of ticks, a command
 #: missing its deadline at most 0.05 %.
-REALTIME_TARGETS = {"stale_tick_fraction": 1e-3, "deadline_miss_fraction": 5e-4}
+#: Keyed as the SIL summary's figures: (what it is, the largest fraction allowed).
+REALTIME_TARGETS = {
+    "stale_tick_fraction": ("stale ticks", 1e-3),
+    "deadline_miss_fraction": ("deadline misses", 5e-4),
+}

@@ -91,7 +91,7 @@ def _aero(s: dict) -> list[Figure]:
             100,
             3,
             f"<= {percent(rfa.get('tolerance'))} % (aero.rfa)",
-            at_most(rfa.get("rel_error"), rfa.get("tolerance")),
+            at_most=rfa.get("tolerance"),
         ),
         row(s, "flutter speed (state space)", "flutter_speed_m_s", "m/s"),
         row(s, "flutter speed (p-k on the DLM table)", "pk_flutter_speed_m_s", "m/s"),
@@ -103,7 +103,7 @@ def _aero(s: dict) -> list[Figure]:
             100,
             3,
             f"<= {percent(agree.get('tolerance'))} %",
-            at_most(agree.get("speed_difference"), agree.get("tolerance")),
+            at_most=agree.get("tolerance"),
         ),
         row(
             s,
@@ -113,7 +113,7 @@ def _aero(s: dict) -> list[Figure]:
             100,
             3,
             "<= the same tolerance (modal truncation)",
-            at_most(agree.get("modes_difference"), agree.get("tolerance")),
+            at_most=agree.get("tolerance"),
         ),
         row(
             s,
@@ -136,7 +136,7 @@ def _buffet(s: dict) -> list[Figure]:
             100,
             4,
             f">= {percent(s.get('energy_fraction_target'))} %",
-            at_least(s.get("energy_fraction"), s.get("energy_fraction_target")),
+            at_least=s.get("energy_fraction_target"),
         ),
         row(
             s,
@@ -146,7 +146,7 @@ def _buffet(s: dict) -> list[Figure]:
             100,
             3,
             f"<= {percent(s.get('psd_rel_error_tolerance'))} %",
-            at_most(s.get("psd_rel_error"), s.get("psd_rel_error_tolerance")),
+            at_most=s.get("psd_rel_error_tolerance"),
         ),
         row(s, "filters stable", "filters_stable", met=s.get("filters_stable")),
     ]
@@ -178,7 +178,7 @@ def _design(s: dict) -> list[Figure]:
             "dB",
             digits=3,
             reference=f">= {shown(targets.get('gain_margin_db'))} dB",
-            met=at_least(s.get("gain_margin_db"), targets.get("gain_margin_db")),
+            at_least=targets.get("gain_margin_db"),
         ),
         Figure(
             "simultaneous input disk margin",
@@ -244,7 +244,7 @@ def _clearance(s: dict) -> list[Figure]:
             "worst_spectral_radius",
             digits=6,
             reference=f"<= {shown(s.get('max_spectral_radius_required'))}",
-            met=at_most(s.get("worst_spectral_radius"), s.get("max_spectral_radius_required")),
+            at_most=s.get("max_spectral_radius_required"),
         ),
         row(s, "worst point", "worst_point"),
         row(s, "gain margin met", "gain_margin_met_fraction", "% of points", 100),
@@ -254,10 +254,6 @@ def _clearance(s: dict) -> list[Figure]:
 
 
 def _sil(s: dict) -> list[Figure]:
-    stale, miss = (
-        REALTIME_TARGETS["stale_tick_fraction"],
-        REALTIME_TARGETS["deadline_miss_fraction"],
-    )
     period_s = 1.0 / s["rate_hz"] if s.get("rate_hz") else None
     return [
         row(s, "mode, rate", "mode", reference=f"{shown(s.get('rate_hz'))} Hz"),
@@ -271,25 +267,9 @@ def _sil(s: dict) -> list[Figure]:
         ),
         row(s, "first-mode PSD peak reduction", "first_mode_psd_peak_reduction_pct", "%"),
         row(s, "largest |V| applied", "max_abs_voltage", "V", reference="<= the rating"),
-        row(
-            s,
-            "stale ticks",
-            "stale_tick_fraction",
-            "%",
-            100,
-            3,
-            f"<= {100 * stale:g} %",
-            at_most(s.get("stale_tick_fraction"), stale),
-        ),
-        row(
-            s,
-            "deadline misses",
-            "deadline_miss_fraction",
-            "%",
-            100,
-            3,
-            f"<= {100 * miss:g} %",
-            at_most(s.get("deadline_miss_fraction"), miss),
+        *(
+            row(s, label, key, "%", 100, 3, f"<= {100 * target:g} %", at_most=target)
+            for key, (label, target) in REALTIME_TARGETS.items()
         ),
         row(s, "round trip p50", "latency_p50_s", "ms", 1e3, 3),
         row(
@@ -300,13 +280,13 @@ def _sil(s: dict) -> list[Figure]:
             1e3,
             3,
             f"< one period ({shown(None if period_s is None else 1e3 * period_s)} ms)",
-            at_most(s.get("latency_p99_s"), period_s),
+            at_most=period_s,
         ),
         row(s, "round trip max", "latency_max_s", "ms", 1e3, 3),
         row(
             s, "samples answered", "answered_samples", reference=f"of {shown(s.get('n_samples'))}"
         ),
-        row(s, "commands lost", "lost_commands", met=at_most(s.get("lost_commands"), 0)),
+        row(s, "commands lost", "lost_commands", at_most=0),
     ]
 
 

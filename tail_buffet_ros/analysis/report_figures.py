@@ -60,17 +60,32 @@ def row(
     digits: int = 4,
     reference: str = "",
     met: bool | None = None,
+    *,
+    at_most: Any = None,
+    at_least: Any = None,
 ) -> Figure:
+    """The figure ``key`` of the summary ``s``, shown times ``scale`` to ``digits``; its
+    verdict ``met``, or the row's own value against a bound ``at_most`` / ``at_least`` (no
+    verdict where the value or the bound is missing)."""
     raw = lookup(s, key)
+    if at_most is not None:
+        met = _compared(raw, at_most, lambda a, b: a <= b)
+    elif at_least is not None:
+        met = _compared(raw, at_least, lambda a, b: a >= b)
     number = isinstance(raw, (int, float)) and not isinstance(raw, bool)
     scaled = raw * scale if number and scale != 1.0 else raw  # a count stays whole
     value = shown(scaled, digits) + (f" {unit}" if unit and raw is not None else "")
     return Figure(label, value, reference, met, key, raw)
 
 
+def _compared(value: Any, bound: Any, holds) -> bool | None:
+    return None if value is None or bound is None else bool(holds(value, bound))
+
+
 def at_most(a: Any, b: Any) -> bool | None:
-    return None if a is None or b is None else bool(a <= b)
+    """``a <= b`` for a figure not read by :func:`row` (None when either is missing)."""
+    return _compared(a, b, lambda x, y: x <= y)
 
 
 def at_least(a: Any, b: Any) -> bool | None:
-    return None if a is None or b is None else bool(a >= b)
+    return _compared(a, b, lambda x, y: x >= y)

@@ -153,11 +153,12 @@ def _sil_notes(out: Path, s: dict) -> str:
     return how
 
 
-def render(out: Path) -> str:
-    """The report of the run in ``out`` as one HTML document."""
+def render(out: Path, results: list[StageResult] | None = None) -> str:
+    """The report of the run in ``out`` as one HTML document (``results``: its stages, when
+    already read)."""
     import plotly.offline
 
-    results = read_stages(out)
+    results = read_stages(out) if results is None else results
     present = [r for r in results if r.summary is not None]
     if not present:
         raise FileNotFoundError(
@@ -213,8 +214,8 @@ def render(out: Path) -> str:
     )
 
 
-def write_report(out: Path) -> Path:
-    """``out/report.html``."""
+def write_report(out: Path, results: list[StageResult] | None = None) -> Path:
+    """``out/report.html`` (``results`` as :func:`render`)."""
     path = out / REPORT_FILE
-    path.write_text(render(out), encoding="utf-8")
+    path.write_text(render(out, results), encoding="utf-8")
     return path

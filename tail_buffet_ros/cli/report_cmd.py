@@ -31,11 +31,12 @@ def run_report(args: argparse.Namespace) -> dict[str, Any]:
 
     if not args.folder.is_dir():
         raise ValueError(f"report: {args.folder} is not a folder (the run's --out parent)")
+    results = read_stages(args.folder)  # read once: the page and the summary show the same
     try:
-        path = write_report(args.folder)
+        path = write_report(args.folder, results)
     except FileNotFoundError as err:
         raise ValueError(f"report: {err}") from None
-    lines = headline(args.folder, read_stages(args.folder))
+    lines = headline(args.folder, results)
     if not args.json:
         print("\n".join(lines), file=sys.stdout)
     if args.open:
